@@ -1,52 +1,68 @@
 """FlockingEnv: world + sensors + one reward scheme + observations, batched over environments.
 
-The Dec-POMDP of Chapter 5 as a vectorised environment (``E = n_envs`` arenas of ``N`` robots each,
-all tensors ``[E, N, ...]``). One ``step``::
+The Dec-POMDP of Chapter 5 as a vectorised environment in the manner of Gymnasium's ``VectorEnv``
+(``E = n_envs`` arenas of ``N`` robots each, all tensors ``[E, N, ...]``). One ``step``::
 
-    actions ──► accelerations (validated; simple: clipped to [−3, 3]², Gibbs: looked up)
+    actions ──► accelerations (validated; continuous: clipped to [−3, 3]², discrete: looked up)
             ──► World.step (dynamics, contacts)         flocking.world
             ──► LIDAR                                   flocking.sensors
-            ──► rewards                                 flocking.rewards
+            ──► rewards, named terms                    flocking.rewards
             ──► observations, info; finished envs reset themselves
 
-Schemes (``reward=``):
+The reward scheme (``reward=``) decides what the robots are paid; the action set (``actions=``) and
+the observation (``observations=``) default to the scheme's own (its ``actions`` / ``observations``
+attributes) and can be chosen apart from it:
 
-``"simple"`` (§5.1) — actions: float ``[E, N, 2]`` accelerations, clipped to [−3, 3]² (a Gaussian
-policy's samples leave the box; VMAS clips too). Observation ``[E, N, 18]`` =
-(p_i, v_i, p_i − p_c, o_io) with o_io the 12 LIDAR readings seeing robots and obstacles.
+``actions="continuous"`` (the simple scheme, §5.1) — float ``[E, N, 2]`` accelerations, clipped to
+[−3, 3]² (a Gaussian policy's samples leave the box; VMAS clips too).
 
-``"gibbs"`` (§5.2.1) — actions: integer indices ``[E, N]`` into A_i = A_i,d ∪ A_i,c::
+``actions="discrete"`` (the Gibbs scheme, §5.2.1) — integer indices ``[E, N]`` into
+A_i = A_i,d ∪ A_i,c::
 
     index q·l + k (q < m, k < l)  →  a_i = M_q · e_k,  e_k at angle 2πk/l     (A_i,d)
     index m·l                     →  a_i = −v_i                               (A_i,c: brake)
     index m·l + 1                 →  a_i = v_c − v_i                          (A_i,c: match)
 
-Observation: a dict of tensors (padded to K = ``max_neighbours`` with a mask, so batches stay
-tensors): ``ego`` [E, N, 8] = (p_i, v_i, p_c, v_c); ``neighbours`` [E, N, K, 4] = (p_j − p_i,
-v_j − v_i) of the K nearest j ∈ N_i (zeros where padded); ``neighbour_mask`` [E, N, K] bool;
-``neighbour_index`` [E, N, K] long (−1 where padded); ``neighbour_actions`` [E, N, K, |A|] = A_j,
-the previous action distributions of those neighbours; ``lidar`` [E, N, l] seeing obstacles only.
-``step(actions, action_distributions)`` takes the policy's distributions π(·|o_j,t) ``[E, N, |A|]``
-to pass on as the next A_j; without them the taken action's one-hot is used. After a reset A_j is
-uniform (there is no previous action).
+``observations="vector"`` (§5.1.1) — ``[E, N, 6 + l]`` = (p_i, v_i, p_i − p_c, o_io), o_io the l = 12
+LIDAR readings (seeing robots and obstacles for the simple scheme, the scheme's ``lidar_sees_robots``).
+
+``observations="neighbourhood"`` (§5.2.1) — a dict of tensors, padded to K = ``max_neighbours`` with
+a mask so batches stay tensors: ``ego`` [E, N, 8] = (p_i, v_i, p_c, v_c); ``neighbours``
+[E, N, K, 4] = (p_j − p_i, v_j − v_i) of the K nearest j ∈ N_i (zeros where padded);
+``neighbour_mask`` [E, N, K] bool; ``neighbour_index`` [E, N, K] long (−1 where padded);
+``neighbour_actions`` [E, N, K, |A|] = A_j, the previous action distributions of those neighbours
+(discrete actions; with continuous actions the neighbours' previous accelerations, [E, N, K, 2]);
+``lidar`` [E, N, l]. ``step(actions, action_distributions)`` takes the policy's distributions
+π(·|o_j,t) ``[E, N, |A|]`` to pass on as the next A_j; without them the taken action's one-hot is
+used. After a reset A_j is uniform (there is no previous action; zeros for continuous actions).
+
+Spaces (Gymnasium): ``single_action_space`` / ``single_observation_space`` describe ONE robot
+(``Box(−3, 3, (2,))`` or ``Discrete(|A|)``; ``Box(6 + l,)`` or a ``Dict`` of the shapes above less
+the batch dimensions) — the spaces of the PettingZoo view; ``action_space`` / ``observation_space``
+are batched over ``[E, N]``, and ``env.action_space.sample()`` (a numpy array) is a valid ``step``
+argument.
 
 Episodes: there is no terminal state in the report (``terminated`` is always False); every episode
-is truncated after T = 500 steps. ``step`` returns ``(obs, rewards [E, N], terminated [E],
-truncated [E], info)``; environments that finished are reset inside ``step`` (others untouched), so
-``obs`` holds their first observation and ``info["final_observations"]`` the last one of the episode
-(None when no env finished). ``info`` describes the step just taken (before any reset):
-``collisions`` [E, N] bool (plus ``robot_collisions`` and ``obstacle_collisions``), ``positions``,
-``velocities`` [E, N, 2], ``target_position``, ``target_velocity`` [E, 2], ``neighbours``
-[E, N, N] bool (N_i, the metric neighbourhood of §5.2.1, never truncated), ``step`` [E] (steps done
-in the episode), and for the simple scheme ``reward_terms`` (R^c, R^p, R^d).
+is truncated after T = 500 steps. ``reset(seed=None, options=None)`` returns ``(obs, info)``;
+``options={"reset_mask": mask}`` ([E] bool, Gymnasium's name) resets only those environments.
+``step`` returns ``(obs, rewards [E, N], terminated [E], truncated [E], info)``. Autoreset is
+Gymnasium's ``AutoresetMode.SAME_STEP``: environments that finished are reset inside ``step``
+(others untouched), so ``obs`` holds their first observation and ``info["final_observations"]`` (in
+Gymnasium: ``final_obs``) the batched observation before the reset, of which the finished rows are
+the last of their episodes (None when no env finished). ``info`` describes the step just taken
+(before any reset): ``reward_terms`` (the scheme's named terms, ``{name: [E, N]}``: R^c, R^p, R^d
+for the simple scheme, the energies ψ for the Gibbs scheme), ``collisions`` [E, N] bool (plus
+``robot_collisions`` and ``obstacle_collisions``), ``positions``, ``velocities`` [E, N, 2],
+``target_position``, ``target_velocity`` [E, 2], ``neighbours`` [E, N, N] bool (N_i, the metric
+neighbourhood of §5.2.1, never truncated), ``step`` [E] (steps done in the episode).
 
 >>> env = FlockingEnv(FlockingConfig(n_agents=3, n_obstacles=2), n_envs=2, seed=0)
->>> obs = env.reset()
->>> obs.shape
-torch.Size([2, 3, 18])
->>> obs, rew, term, trunc, info = env.step(torch.zeros(2, 3, 2))
->>> rew.shape, term.shape, info["collisions"].shape
-(torch.Size([2, 3]), torch.Size([2]), torch.Size([2, 3]))
+>>> obs, info = env.reset()
+>>> obs.shape, env.single_observation_space.shape, env.action_space.shape
+(torch.Size([2, 3, 18]), (18,), (2, 3, 2))
+>>> obs, rew, term, trunc, info = env.step(env.action_space.sample())
+>>> rew.shape, term.shape, info["collisions"].shape, sorted(info["reward_terms"])
+(torch.Size([2, 3]), torch.Size([2]), torch.Size([2, 3]), ['collision', 'distance', 'tracking'])
 >>> env.step(torch.full((2, 3, 2), float("nan")))
 Traceback (most recent call last):
 ...
@@ -57,17 +73,26 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
 import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
 from torch import Tensor
 
 from flocking.config import FlockingConfig
-from flocking.rewards import RewardInputs, RewardScheme, SimpleReward, make_reward_scheme
+from flocking.energies import GibbsCoefficients
+from flocking.rewards import RewardInputs, RewardScheme, make_reward_scheme
 from flocking.sensors import lidar, ray_directions
 from flocking.world import World
 
 __all__ = ["FlockingEnv"]
 
 Observation = Tensor | dict[str, Tensor]
+
+
+ACTION_SETS = ("continuous", "discrete")
+OBSERVATIONS = ("vector", "neighbourhood")
 
 
 class FlockingEnv:
@@ -80,7 +105,11 @@ class FlockingEnv:
         device: torch device; everything lives there.
         seed: seeds the environment's ``torch.Generator``; None draws a fresh seed.
         coefficients: ``flocking.energies.GibbsCoefficients`` for ``reward="gibbs"``.
+        actions: ``"continuous"`` or ``"discrete"``; default: the scheme's (``scheme.actions``).
+        observations: ``"vector"`` or ``"neighbourhood"``; default: the scheme's.
     """
+
+    metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(
         self,
@@ -89,11 +118,14 @@ class FlockingEnv:
         reward: str | RewardScheme = "simple",
         device: str | torch.device = "cpu",
         seed: int | None = None,
-        coefficients: object | None = None,
+        coefficients: GibbsCoefficients | None = None,
+        actions: str | None = None,
+        observations: str | None = None,
     ) -> None:
         self.config = config if config is not None else FlockingConfig()
         self.device = torch.device(device)
         self.n_envs = n_envs
+        self.num_envs = n_envs  # Gymnasium's name
         self.generator = torch.Generator(device=self.device)
         if seed is None:
             self.generator.seed()
@@ -102,7 +134,17 @@ class FlockingEnv:
         self.world = World(self.config, n_envs, self.device, self.generator)
         self.reward_scheme = make_reward_scheme(reward, self.config, coefficients)
         self.scheme = self.reward_scheme.name
-        self.discrete = self.scheme == "gibbs"  # the Gibbs scheme's finite action set A_i
+        self.action_set = self.reward_scheme.actions if actions is None else actions
+        self.observation_kind = (
+            self.reward_scheme.observations if observations is None else observations
+        )
+        if self.action_set not in ACTION_SETS:
+            raise ValueError(f"actions must be one of {ACTION_SETS}, got {self.action_set!r}")
+        if self.observation_kind not in OBSERVATIONS:
+            raise ValueError(
+                f"observations must be one of {OBSERVATIONS}, got {self.observation_kind!r}"
+            )
+        self.discrete = self.action_set == "discrete"  # the finite action set A_i of §5.2.1
         cfg = self.config
         self.n_agents = cfg.n_agents
         self.n_actions = cfg.n_gibbs_actions
@@ -111,18 +153,54 @@ class FlockingEnv:
         dirs = ray_directions(cfg.lidar_rays, self.device)
         mags = torch.tensor(cfg.gibbs_magnitudes, device=self.device, dtype=torch.float32)
         self._discrete_table = (mags.view(-1, 1, 1) * dirs.unsqueeze(0)).reshape(-1, 2)  # [m·l, 2]
-        self._prev_dist = self._uniform_dist(n_envs)
+        self._prev_dist = self._initial_dist(n_envs)
         self._eye = torch.eye(cfg.n_agents, dtype=torch.bool, device=self.device)
         self._lidar: Tensor | None = None
         self._ready = False
+        self._build_spaces()
+
+    # ------------------------------------------------------------------ spaces
+    def _build_spaces(self) -> None:
+        cfg = self.config
+        l, K, N = cfg.lidar_rays, cfg.max_neighbours, cfg.n_agents
+        inf = np.float32(np.inf)
+        b = cfg.action_bound
+        if self.discrete:
+            self.single_action_space: spaces.Space = spaces.Discrete(self.n_actions)
+        else:
+            self.single_action_space = spaces.Box(-b, b, (2,), np.float32)
+        if self.observation_kind == "neighbourhood":
+            self.single_observation_space: spaces.Space = spaces.Dict(
+                {
+                    "ego": spaces.Box(-inf, inf, (8,), np.float32),
+                    "neighbours": spaces.Box(-inf, inf, (K, 4), np.float32),
+                    "neighbour_mask": spaces.MultiBinary(K),
+                    "neighbour_index": spaces.Box(-1, N - 1, (K,), np.int64),
+                    "neighbour_actions": (
+                        spaces.Box(0.0, 1.0, (K, self.n_actions), np.float32)
+                        if self.discrete
+                        else spaces.Box(-b, b, (K, 2), np.float32)
+                    ),
+                    "lidar": spaces.Box(0.0, cfg.lidar_range, (l,), np.float32),
+                }
+            )
+        else:
+            low = np.concatenate([np.full(6, -inf), np.zeros(l)]).astype(np.float32)
+            high = np.concatenate([np.full(6, inf), np.full(l, cfg.lidar_range)]).astype(np.float32)
+            self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        # batched over robots, then environments: [E, N, ...]
+        self.action_space = batch_space(batch_space(self.single_action_space, N), self.n_envs)
+        self.observation_space = batch_space(
+            batch_space(self.single_observation_space, N), self.n_envs
+        )
 
     # ------------------------------------------------------------------ helpers
-    def _uniform_dist(self, n: int) -> Tensor:
-        return torch.full(
-            (n, self.config.n_agents, self.config.n_gibbs_actions),
-            1.0 / self.config.n_gibbs_actions,
-            device=self.device,
-        )
+    def _initial_dist(self, n: int) -> Tensor:
+        """A_j after a reset: uniform over A (discrete), zero acceleration (continuous)."""
+        if self.discrete:
+            A = self.config.n_gibbs_actions
+            return torch.full((n, self.config.n_agents, A), 1.0 / A, device=self.device)
+        return torch.zeros(n, self.config.n_agents, 2, device=self.device)
 
     def _sense(self) -> Tensor:
         cfg, w = self.config, self.world
@@ -165,7 +243,7 @@ class FlockingEnv:
     def _observe(self, dist: Tensor, nbrs: Tensor) -> Observation:
         w = self.world
         assert self._lidar is not None
-        if not self.discrete:
+        if self.observation_kind == "vector":
             rel = w.positions - w.target_pos.unsqueeze(1)
             return torch.cat((w.positions, w.velocities, rel, self._lidar), dim=-1)
         E, N, K = self.n_envs, self.config.n_agents, self.max_neighbours
@@ -182,7 +260,8 @@ class FlockingEnv:
         rel = torch.zeros(E, N, K, 4, device=self.device)
         mask = torch.zeros(E, N, K, dtype=torch.bool, device=self.device)
         index = torch.full((E, N, K), -1, dtype=torch.long, device=self.device)
-        acts = torch.zeros(E, N, K, self.n_actions, device=self.device)
+        n_a = self._prev_dist.shape[-1]
+        acts = torch.zeros(E, N, K, n_a, device=self.device)
         if k > 0:
             masked = dist.masked_fill(~nbrs, float("inf"))
             vals, idx = torch.topk(masked, k, dim=-1, largest=False, sorted=True)  # nearest first
@@ -190,13 +269,13 @@ class FlockingEnv:
             flat = (idx + (torch.arange(E, device=self.device) * N).view(E, 1, 1)).reshape(-1)
             pj = w.positions.reshape(-1, 2).index_select(0, flat).view(E, N, k, 2)
             vj = w.velocities.reshape(-1, 2).index_select(0, flat).view(E, N, k, 2)
-            aj = self._prev_dist.reshape(-1, self.n_actions).index_select(0, flat)
+            aj = self._prev_dist.reshape(-1, n_a).index_select(0, flat)
             okf = ok.unsqueeze(-1)
             rel[:, :, :k, :2] = torch.where(okf, pj - w.positions.unsqueeze(2), 0.0)
             rel[:, :, :k, 2:] = torch.where(okf, vj - w.velocities.unsqueeze(2), 0.0)
             mask[:, :, :k] = ok
             index[:, :, :k] = torch.where(ok, idx, -1)
-            acts[:, :, :k] = torch.where(okf, aj.view(E, N, k, self.n_actions), 0.0)
+            acts[:, :, :k] = torch.where(okf, aj.view(E, N, k, n_a), 0.0)
         return {
             "ego": ego,
             "neighbours": rel,
@@ -208,8 +287,6 @@ class FlockingEnv:
 
     def _accelerations(self, actions: Tensor) -> Tensor:
         E, N = self.n_envs, self.config.n_agents
-        if not isinstance(actions, Tensor):
-            raise ValueError(f"actions must be a torch.Tensor, got {type(actions).__name__}")
         if not self.discrete:
             if tuple(actions.shape) != (E, N, 2):
                 raise ValueError(
@@ -252,23 +329,38 @@ class FlockingEnv:
             raise ValueError("action_distributions must sum to 1 over the last dimension")
         return d
 
-    # ------------------------------------------------------------------ API
-    def reset(self, seed: int | None = None, env_mask: Tensor | None = None) -> Observation:
-        """Start new episodes in all environments (or those in ``env_mask`` [E] bool); return obs.
+    def _as_actions(self, actions: Any) -> Tensor:
+        if isinstance(actions, np.ndarray):  # e.g. env.action_space.sample()
+            if actions.dtype == object:
+                raise ValueError("actions must be a numeric array, got dtype object")
+            return torch.from_numpy(actions).to(self.device)
+        if not isinstance(actions, Tensor):
+            raise TypeError(
+                f"actions must be a torch.Tensor or numpy array, got {type(actions).__name__}"
+            )
+        return actions
 
-        ``seed`` reseeds the generator first, so ``reset(seed=s)`` always gives the same episode.
-        """
-        if seed is not None:
-            self.generator.manual_seed(seed)
-        if env_mask is None:
-            env_mask = torch.ones(self.n_envs, dtype=torch.bool, device=self.device)
-        env_mask = env_mask.to(self.device)
+    def _state_info(self, dist: Tensor | None = None, nbrs: Tensor | None = None) -> dict[str, Any]:
+        w = self.world
+        if nbrs is None:
+            dist, nbrs = self._distances()
+        return dict(
+            positions=w.positions,
+            velocities=w.velocities,
+            target_position=w.target_pos,
+            target_velocity=w.target_vel,
+            neighbours=nbrs,
+            step=self._steps.clone(),
+        )
+
+    def _reset_envs(self, env_mask: Tensor) -> tuple[Tensor, Tensor]:
+        """Respawn the environments in ``env_mask``; returns the new (distances, neighbours)."""
         if not self._ready:
             env_mask = torch.ones_like(env_mask)
         self.world.reset(env_mask)
         self._steps = torch.where(env_mask, 0, self._steps)
         self._prev_dist = torch.where(
-            env_mask.view(-1, 1, 1), self._uniform_dist(self.n_envs), self._prev_dist
+            env_mask.view(-1, 1, 1), self._initial_dist(self.n_envs), self._prev_dist
         )
         self._lidar = self._sense()
         dist, nbrs = self._distances()
@@ -279,58 +371,80 @@ class FlockingEnv:
         inputs = self._reward_inputs(zeros, collided, dist, nbrs)
         self.reward_scheme.reset(inputs, None if not self._ready else env_mask)
         self._ready = True
-        return self._observe(dist, nbrs)
+        return dist, nbrs
+
+    # ------------------------------------------------------------------ API
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Observation, dict[str, Any]]:
+        """Start new episodes; return ``(obs, info)`` as Gymnasium's ``VectorEnv.reset`` does.
+
+        ``seed`` reseeds the generator first, so ``reset(seed=s)`` always gives the same episodes
+        (one generator drives all E environments: environment e's episode depends on s and E).
+        ``options={"reset_mask": mask}`` ([E] bool) resets only those environments (all of them
+        on the first reset). ``info`` holds the state keys of ``step``'s info (positions,
+        velocities, target, neighbours, step).
+        """
+        if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+                raise ValueError(f"seed must be an int or None, got {seed!r}")
+            self.generator.manual_seed(int(seed))
+        options = {} if options is None else dict(options)
+        mask = options.pop("reset_mask", None)
+        if options:
+            raise ValueError(f"unknown reset options {sorted(options)}; known: ['reset_mask']")
+        if mask is None:
+            mask = torch.ones(self.n_envs, dtype=torch.bool, device=self.device)
+        else:
+            mask = torch.as_tensor(mask, device=self.device)
+            if mask.shape != (self.n_envs,) or mask.dtype != torch.bool:
+                raise ValueError(f"reset_mask must be a bool tensor of shape ({self.n_envs},)")
+        dist, nbrs = self._reset_envs(mask)
+        return self._observe(dist, nbrs), self._state_info(dist, nbrs)
 
     def step(
-        self, actions: Tensor, action_distributions: Tensor | None = None
+        self, actions: Tensor | np.ndarray, action_distributions: Tensor | None = None
     ) -> tuple[Observation, Tensor, Tensor, Tensor, dict[str, Any]]:
         """One step of every environment; see the module docstring for shapes and autoreset."""
         if not self._ready:
             raise RuntimeError("call reset() before step()")
+        actions = self._as_actions(actions)
         acc = self._accelerations(actions)
         if self.discrete:
             if action_distributions is None:
-                self._next_dist = torch.nn.functional.one_hot(
+                next_dist = torch.nn.functional.one_hot(
                     actions.to(self.device, torch.long), self.n_actions
                 ).float()
             else:
-                self._next_dist = self._check_distributions(action_distributions, actions)
+                next_dist = self._check_distributions(action_distributions, actions)
+        else:
+            if action_distributions is not None:
+                raise ValueError("action_distributions are for discrete actions only")
+            next_dist = acc
         contacts = self.world.step(acc)
         self._steps = self._steps + 1
         self._lidar = self._sense()
         dist, nbrs = self._distances()
         collided = contacts.collided
         inputs = self._reward_inputs(acc, collided, dist, nbrs)
-        info: dict[str, Any] = {}
-        if isinstance(self.reward_scheme, SimpleReward):
-            terms = self.reward_scheme.components(inputs)
-            rewards = terms["collision"] + terms["tracking"] + terms["distance"]
-            info["reward_terms"] = terms
-        else:
-            rewards = self.reward_scheme(inputs)
-        if self.discrete:
-            self._prev_dist = self._next_dist
-        w = self.world
-        info.update(
-            collisions=collided,
-            robot_collisions=contacts.robot,
-            obstacle_collisions=contacts.obstacle,
-            positions=w.positions,
-            velocities=w.velocities,
-            target_position=w.target_pos,
-            target_velocity=w.target_vel,
-            neighbours=nbrs,
-            step=self._steps.clone(),
-        )
+        rewards, terms = self.reward_scheme(inputs)
+        self._prev_dist = next_dist
+        info: dict[str, Any] = {
+            "reward_terms": terms,
+            "collisions": collided,
+            "robot_collisions": contacts.robot,
+            "obstacle_collisions": contacts.obstacle,
+        }
+        info.update(self._state_info(dist, nbrs))
         terminated = torch.zeros(self.n_envs, dtype=torch.bool, device=self.device)
         truncated = self._steps >= self.config.episode_length
         done = terminated | truncated
         if bool(done.any()):
             info["final_observations"] = self._observe(dist, nbrs)
-            obs = self.reset(env_mask=done)
+            dist, nbrs = self._reset_envs(done)
         else:
             info["final_observations"] = None
-            obs = self._observe(dist, nbrs)
+        obs = self._observe(dist, nbrs)
         return obs, rewards, terminated, truncated, info
 
     @property

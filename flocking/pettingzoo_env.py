@@ -63,27 +63,9 @@ class FlockingParallelEnv(ParallelEnv):
         self.render_mode = None
         self.possible_agents = [f"agent_{i}" for i in range(self.config.n_agents)]
         self.agents: list[str] = []
-        cfg = self.config
-        l, K, A, N = cfg.lidar_rays, cfg.max_neighbours, cfg.n_gibbs_actions, cfg.n_agents
-        inf = np.float32(np.inf)
-        if self.env.discrete:
-            obs_space: spaces.Space = spaces.Dict(
-                {
-                    "ego": spaces.Box(-inf, inf, (8,), np.float32),
-                    "neighbours": spaces.Box(-inf, inf, (K, 4), np.float32),
-                    "neighbour_mask": spaces.MultiBinary(K),
-                    "neighbour_index": spaces.Box(-1, N - 1, (K,), np.int64),
-                    "neighbour_actions": spaces.Box(0.0, 1.0, (K, A), np.float32),
-                    "lidar": spaces.Box(0.0, cfg.lidar_range, (l,), np.float32),
-                }
-            )
-            act_space: spaces.Space = spaces.Discrete(A)
-        else:
-            low = np.concatenate([np.full(6, -inf), np.zeros(l)]).astype(np.float32)
-            high = np.concatenate([np.full(6, inf), np.full(l, cfg.lidar_range)]).astype(np.float32)
-            obs_space = spaces.Box(low, high, dtype=np.float32)
-            b = cfg.action_bound
-            act_space = spaces.Box(-b, b, (2,), np.float32)
+        # one robot's spaces, as FlockingEnv defines them
+        obs_space = self.env.single_observation_space
+        act_space = self.env.single_action_space
         self._obs_spaces = {a: obs_space for a in self.possible_agents}
         self._act_spaces = {a: act_space for a in self.possible_agents}
 
@@ -111,7 +93,7 @@ class FlockingParallelEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, Any], dict[str, dict]]:
-        obs = self.env.reset(seed=seed)
+        obs, _ = self.env.reset(seed=seed)
         self.agents = list(self.possible_agents)
         return self._split(obs), {a: {} for a in self.agents}
 

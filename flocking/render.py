@@ -345,7 +345,7 @@ def record_rollout(
         raise ValueError(f"steps must be an int >= 1, got {steps!r}")
     # one step longer than recorded, so no autoreset happens inside the recording
     env = FlockingEnv(replace(config, episode_length=steps + 1), env_index + 1, "simple", seed=seed)
-    obs = env.reset()
+    obs, _ = env.reset()
     w, e = env.world, env_index
     collided = torch.zeros(config.n_agents, dtype=torch.bool)
     with EpisodeRecorder(path, config) as rec:

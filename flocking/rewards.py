@@ -1,9 +1,21 @@
 """Reward schemes: the simple potential-based scheme of Section 5.1.1 and the Gibbs scheme of §5.2.4.
 
 A `RewardScheme` turns one step's `RewardInputs` (state after the step, LIDAR, actions,
-neighbourhoods) into rewards ``[n_envs, n_agents]``. Schemes that need the previous step (potential
-rewards) keep it themselves and are told about resets through `RewardScheme.reset`, so a student
-can swap schemes without touching the world, the sensors or the environment.
+neighbourhoods) into named per-robot terms (`RewardScheme.terms`, ``{name: [n_envs, n_agents]}``)
+and combines them into rewards ``[n_envs, n_agents]`` (`RewardScheme.combine`; the default is their
+sum). Calling a scheme returns both, ``rewards, terms = scheme(inputs)``; `flocking.env.FlockingEnv`
+puts the terms in ``info["reward_terms"]`` for every scheme, a user's own included. Schemes that
+need the previous step (potential rewards) keep it themselves and are told about resets through
+`RewardScheme.reset`, so a student can swap schemes without touching the world, the sensors or the
+environment.
+
+A scheme of one's own needs only ``terms``::
+
+    class Spread(RewardScheme):
+        name = "spread"
+        def terms(self, inputs):
+            d = inputs.distances.masked_fill(inputs.neighbours.logical_not(), 0.0)
+            return {"spacing": d.sum(-1), "collision": -inputs.collided.float()}
 
 Simple scheme (report §5.1.1; constants §6.1), for robot i at step t::
 
@@ -20,14 +32,13 @@ default) directly, so the code's −0.4 is the reward per hit and the formula's 
 δ_c = +0.4; `FlockingConfig` stores +0.4 and rejects negative values. With a single robot (n = 1)
 R^d has no pairs and is 0. The target is not one of the "others" (VMAS's stock shaping includes it).
 
-Gibbs scheme (report §5.2.4): r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_{j∈N_i} ψ_p(o_i, o_j)), computed
-by ``flocking.energies.local_rewards`` from the positions, velocities, target, accelerations,
-obstacle-only LIDAR and neighbourhoods.
+Gibbs scheme (report §5.2.4): r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_{j∈N_i} ψ_p(o_i, o_j)). Its terms
+are the energies ψ_t, ψ_k, ψ_c, ψ_o, ψ_b (unary) and ψ_d, ψ_v (pairwise, averaged over N_i) of
+``flocking.energies.local_energy_terms``; ``combine`` is exp(−Σ terms).
 """
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -35,6 +46,7 @@ import torch
 from torch import Tensor
 
 from flocking.config import FlockingConfig
+from flocking.energies import GibbsCoefficients, local_energy_terms
 
 __all__ = [
     "RewardInputs",
@@ -76,10 +88,18 @@ class RewardInputs:
 
 
 class RewardScheme(ABC):
-    """Interface of a reward scheme. ``lidar_sees_robots`` tells the env which LIDAR to give it."""
+    """Interface of a reward scheme. ``lidar_sees_robots`` tells the env which LIDAR to give it.
+
+    Subclasses implement `terms`; `combine` (default: the sum of the terms) makes the reward.
+    ``scheme(inputs)`` returns ``(rewards, terms)``.
+    """
 
     name: str = "abstract"
     lidar_sees_robots: bool = True
+    # The interface FlockingEnv offers with this scheme unless told otherwise (its ``actions`` and
+    # ``observations`` arguments): the simple scheme's by default, the Gibbs scheme's for GibbsReward.
+    actions: str = "continuous"
+    observations: str = "vector"
 
     def __init__(self, config: FlockingConfig) -> None:
         self.config = config
@@ -88,8 +108,19 @@ class RewardScheme(ABC):
         """Called after (partial) resets with the new initial state; default: nothing to remember."""
 
     @abstractmethod
-    def __call__(self, inputs: RewardInputs) -> Tensor:
-        """Rewards ``[E, N]`` for the step that led to ``inputs``."""
+    def terms(self, inputs: RewardInputs) -> dict[str, Tensor]:
+        """The scheme's named per-robot terms ``{name: [E, N]}`` for the step that led to ``inputs``."""
+
+    def combine(self, terms: dict[str, Tensor]) -> Tensor:
+        """Rewards ``[E, N]`` from the terms; default: their sum."""
+        return sum(terms.values())  # type: ignore[return-value]
+
+    def __call__(self, inputs: RewardInputs) -> tuple[Tensor, dict[str, Tensor]]:
+        """``(rewards [E, N], terms)`` for the step that led to ``inputs``."""
+        terms = self.terms(inputs)
+        if not terms:
+            raise ValueError(f"reward scheme {self.name!r} returned no terms")
+        return self.combine(terms), terms
 
 
 class SimpleReward(RewardScheme):
@@ -104,8 +135,11 @@ class SimpleReward(RewardScheme):
     ...                         torch.full((1, 2, 12), 0.2), d, d < 1, torch.zeros(1, 2, dtype=bool))
     >>> scheme = SimpleReward(cfg)
     >>> scheme.reset(inputs(torch.tensor([[[-1.0, 0.0], [1.0, 0.0]]])))
-    >>> scheme(inputs(torch.tensor([[[-0.5, 0.0], [1.0, 0.0]]])))  # robot 0 moved 0.5 m closer
+    >>> rewards, terms = scheme(inputs(torch.tensor([[[-0.5, 0.0], [1.0, 0.0]]])))
+    >>> rewards  # robot 0 moved 0.5 m closer
     tensor([[3.8000, 3.3000]])
+    >>> sorted(terms)
+    ['collision', 'distance', 'tracking']
     """
 
     name = "simple"
@@ -135,7 +169,7 @@ class SimpleReward(RewardScheme):
             self._prev_target_dist = torch.where(m, to_target, self._prev_target_dist)
             self._prev_spacing = torch.where(m, spacing, self._prev_spacing)
 
-    def components(self, inputs: RewardInputs) -> dict[str, Tensor]:
+    def terms(self, inputs: RewardInputs) -> dict[str, Tensor]:
         """R^c, R^p, R^d separately (``[E, N]`` each); advances the stored potentials."""
         if self._prev_target_dist is None or self._prev_spacing is None:
             raise RuntimeError("SimpleReward.reset must be called before the first step")
@@ -153,51 +187,37 @@ class SimpleReward(RewardScheme):
         self._prev_target_dist, self._prev_spacing = to_target, spacing
         return {"collision": r_c, "tracking": r_p, "distance": r_d}
 
-    def __call__(self, inputs: RewardInputs) -> Tensor:
-        c = self.components(inputs)
-        return c["collision"] + c["tracking"] + c["distance"]
-
 
 class GibbsReward(RewardScheme):
-    """The Gibbs local rewards of §5.2.4, delegated to ``flocking.energies.local_rewards``.
+    """The Gibbs local rewards of §5.2.4: terms ψ_t … ψ_v, reward ``exp(−Σ terms)``.
 
     Args:
         config: the scenario (LIDAR range, ray start and directions are passed on).
-        coefficients: a ``flocking.energies.GibbsCoefficients``; default: its defaults.
-
-    Raises NotImplementedError when ``flocking.energies`` (or its ``local_rewards``) is missing.
+        coefficients: the energies' coefficients; default ``GibbsCoefficients()``.
     """
 
     name = "gibbs"
     lidar_sees_robots = False
+    actions = "discrete"
+    observations = "neighbourhood"
 
-    def __init__(self, config: FlockingConfig, coefficients: object | None = None) -> None:
+    def __init__(
+        self, config: FlockingConfig, coefficients: GibbsCoefficients | None = None
+    ) -> None:
         super().__init__(config)
-        try:
-            energies = importlib.import_module("flocking.energies")
-        except ImportError as exc:
-            raise NotImplementedError(
-                "reward='gibbs' needs flocking.energies.local_rewards (Section 5.2.4), "
-                f"which could not be imported: {exc}"
-            ) from exc
-        fn = getattr(energies, "local_rewards", None)
-        if fn is None:
-            raise NotImplementedError(
-                "reward='gibbs' needs flocking.energies.local_rewards (Section 5.2.4); "
-                "flocking.energies has no such function yet"
+        if coefficients is not None and not isinstance(coefficients, GibbsCoefficients):
+            raise TypeError(
+                f"coefficients must be a GibbsCoefficients, got {type(coefficients).__name__}"
             )
-        self._local_rewards = fn
-        self.coefficients = coefficients
-        if coefficients is None and hasattr(energies, "GibbsCoefficients"):
-            self.coefficients = energies.GibbsCoefficients()
+        self.coefficients = coefficients if coefficients is not None else GibbsCoefficients()
         # the ray directions of flocking.sensors: θ_k = 2πk/l
         self._angles = torch.arange(config.lidar_rays, dtype=torch.float64) * (
             2 * torch.pi / config.lidar_rays
         )
 
-    def __call__(self, inputs: RewardInputs) -> Tensor:
+    def terms(self, inputs: RewardInputs) -> dict[str, Tensor]:
         cfg = self.config
-        return self._local_rewards(
+        return local_energy_terms(
             inputs.positions,
             inputs.velocities,
             inputs.target_position,
@@ -213,14 +233,24 @@ class GibbsReward(RewardScheme):
             ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
         )
 
+    def combine(self, terms: dict[str, Tensor]) -> Tensor:
+        """r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_j ψ_p(o_i, o_j)) (§5.2.4)."""
+        return torch.exp(-sum(terms.values()))
+
 
 def make_reward_scheme(
-    reward: str | RewardScheme, config: FlockingConfig, coefficients: object | None = None
+    reward: str | RewardScheme,
+    config: FlockingConfig,
+    coefficients: GibbsCoefficients | None = None,
 ) -> RewardScheme:
     """``"simple"`` → `SimpleReward`, ``"gibbs"`` → `GibbsReward`; a `RewardScheme` passes through."""
     if isinstance(reward, RewardScheme):
+        if coefficients is not None:
+            raise ValueError("coefficients are for reward='gibbs'; a RewardScheme carries its own")
         return reward
     if reward == "simple":
+        if coefficients is not None:
+            raise ValueError("coefficients are for reward='gibbs', not the simple scheme")
         return SimpleReward(config)
     if reward == "gibbs":
         return GibbsReward(config, coefficients)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
 
@@ -49,10 +50,11 @@ def test_actions_are_clipped_and_validated():
         (torch.full((1, 6, 2), float("inf")), "NaN or infinite"),
         (torch.zeros(1, 6), "shape"),
         (torch.zeros(1, 6, 2, dtype=torch.long), "floating point"),
-        ([[0.0, 0.0]] * 6, "torch.Tensor"),
     ]:
         with pytest.raises(ValueError, match=match):
             a.step(bad)
+    with pytest.raises(TypeError, match="torch.Tensor or numpy array"):
+        a.step([[0.0, 0.0]] * 6)
     g = FlockingEnv(CFG, 1, reward="gibbs", seed=0)
     g.reset()
     for bad, match in [
@@ -86,11 +88,13 @@ def test_seeded_runs_are_bitwise_repeatable(reward):
         outs.append(traj)
     for x, y in zip(*outs, strict=True):
         assert torch.equal(x, y)
-    assert torch.equal(FlockingEnv(cfg, 3, seed=5).reset(), FlockingEnv(cfg, 3, seed=5).reset())
+    assert torch.equal(
+        FlockingEnv(cfg, 3, seed=5).reset()[0], FlockingEnv(cfg, 3, seed=5).reset()[0]
+    )
     env = FlockingEnv(cfg, 3, seed=5)
-    first = env.reset()
+    first, _ = env.reset()
     env.step(torch.zeros(3, 6, 2))
-    assert torch.equal(env.reset(seed=5), first)  # reset(seed) reseeds
+    assert torch.equal(env.reset(seed=5)[0], first)  # reset(seed) reseeds
 
 
 def test_autoreset_does_not_disturb_other_envs():
@@ -101,7 +105,7 @@ def test_autoreset_does_not_disturb_other_envs():
     for t in range(1, 9):
         act = random_actions(a, g)
         if t == 3:  # restart env 0 of `a` only
-            a.reset(env_mask=torch.tensor([True, False, False]))
+            a.reset(options={"reset_mask": torch.tensor([True, False, False])})
         oa, ra, _, ta, ia = a.step(act)
         ob, rb, _, tb, ib = b.step(act)
         if t <= 6:  # envs 1 and 2 of `a` follow `b` exactly, untouched by env 0's reset
@@ -216,3 +220,73 @@ def test_env_on_cuda(reward):
     g = torch.Generator().manual_seed(0)
     obs, rew, *_ = env.step(random_actions(env, g).cuda())
     assert rew.is_cuda and torch.isfinite(rew).all()
+
+
+@pytest.mark.parametrize("reward", ["simple", "gibbs"])
+def test_spaces_follow_gymnasium_and_sampled_actions_step(reward):
+    from gymnasium import spaces
+
+    env = FlockingEnv(CFG, n_envs=3, reward=reward, seed=0)
+    obs, info = env.reset(seed=0)
+    assert set(info) >= {"positions", "velocities", "target_position", "neighbours", "step"}
+    assert env.num_envs == 3 and env.metadata["autoreset_mode"].name == "SAME_STEP"
+    if reward == "simple":
+        assert env.single_action_space == spaces.Box(-3.0, 3.0, (2,), np.float32)
+        assert env.single_observation_space.shape == (18,)
+        assert env.observation_space.shape == (3, 6, 18) == tuple(obs.shape)
+        assert env.action_space.shape == (3, 6, 2)
+    else:
+        assert env.single_action_space == spaces.Discrete(38)
+        assert isinstance(env.single_observation_space, spaces.Dict)
+        for key, space in env.observation_space.items():
+            assert space.shape == tuple(obs[key].shape), key
+            assert env.single_observation_space[key].shape == tuple(obs[key].shape[2:]), key
+        assert env.action_space.shape == (3, 6)
+    env.action_space.seed(0)
+    for _ in range(3):
+        sample = env.action_space.sample()
+        assert env.action_space.contains(sample)
+        obs, rew, *_ = env.step(sample)  # numpy batches are valid actions
+        assert rew.shape == (3, 6) and bool(torch.isfinite(rew).all())
+    # one robot's observation lies in the single space
+    if reward == "simple":
+        assert env.single_observation_space.contains(obs[0, 0].numpy())
+
+
+def test_pettingzoo_view_uses_the_envs_single_spaces():
+    from flocking.pettingzoo_env import FlockingParallelEnv
+
+    for reward in ("simple", "gibbs"):
+        pz = FlockingParallelEnv(CFG, reward=reward, seed=0)
+        assert pz.action_space("agent_0") == pz.env.single_action_space
+        assert pz.observation_space("agent_0") == pz.env.single_observation_space
+
+
+def test_reset_options_and_seed_are_validated():
+    env = FlockingEnv(CFG, 2, seed=0)
+    with pytest.raises(ValueError, match="unknown reset options"):
+        env.reset(options={"mask": None})
+    with pytest.raises(ValueError, match="reset_mask"):
+        env.reset(options={"reset_mask": torch.tensor([1, 0])})
+    with pytest.raises(ValueError, match="seed must be an int"):
+        env.reset(seed=1.5)
+
+
+def test_interface_can_be_chosen_apart_from_the_scheme():
+    """The Gibbs scheme's rewards with continuous actions; the simple scheme's with neighbourhoods."""
+    env = FlockingEnv(CFG, 2, reward="gibbs", actions="continuous", seed=0)
+    obs, _ = env.reset()
+    assert not env.discrete and set(obs) >= {"ego", "neighbours", "neighbour_actions"}
+    assert obs["neighbour_actions"].shape == (2, 6, CFG.max_neighbours, 2)
+    obs, rew, *_, info = env.step(torch.full((2, 6, 2), 0.5))
+    m = obs["neighbour_mask"]
+    # the neighbours' previous accelerations are what they applied (all 0.5 here)
+    assert torch.equal(obs["neighbour_actions"][m], torch.full((int(m.sum()), 2), 0.5))
+    assert set(info["reward_terms"]) >= {"psi_d", "psi_v"}
+    env = FlockingEnv(CFG, 2, reward="simple", observations="neighbourhood", seed=0)
+    obs, _ = env.reset()
+    assert isinstance(obs, dict) and not env.discrete
+    with pytest.raises(ValueError, match="actions must be one of"):
+        FlockingEnv(CFG, 1, actions="joystick")
+    with pytest.raises(ValueError, match="observations must be one of"):
+        FlockingEnv(CFG, 1, observations="pixels")

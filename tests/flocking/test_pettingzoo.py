@@ -23,7 +23,7 @@ def test_matches_batched_env():
     pz = FlockingParallelEnv(CFG, seed=3)
     batched = FlockingEnv(CFG, n_envs=1, seed=3)
     obs, _ = pz.reset(seed=9)
-    ref = batched.reset(seed=9)
+    ref, _ = batched.reset(seed=9)
     assert np.array_equal(np.stack([obs[a] for a in pz.possible_agents]), ref[0].numpy())
     rng = np.random.default_rng(0)
     for _ in range(5):

@@ -5,8 +5,17 @@ from __future__ import annotations
 import pytest
 import torch
 
+from flocking import energies
 from flocking.config import FlockingConfig
-from flocking.rewards import GibbsReward, RewardInputs, SimpleReward, make_reward_scheme
+from flocking.energies import GibbsCoefficients
+from flocking.env import FlockingEnv
+from flocking.rewards import (
+    GibbsReward,
+    RewardInputs,
+    RewardScheme,
+    SimpleReward,
+    make_reward_scheme,
+)
 
 
 def inputs(p, target, lidar):
@@ -53,7 +62,7 @@ def test_simple_reward_matches_loop():
     lidar[0, 1, :3] = torch.tensor([0.0, 0.004, 0.0051])  # two hits, one just outside
     scheme = SimpleReward(cfg)
     scheme.reset(inputs(p0, c0, torch.full_like(lidar, 0.2)))
-    got = scheme(inputs(p1, c1, lidar))
+    got, _ = scheme(inputs(p1, c1, lidar))
     assert torch.allclose(got, simple_loop(p0, p1, c0, c1, lidar, cfg), atol=1e-10)
 
 
@@ -65,7 +74,7 @@ def test_collision_reward_is_a_penalty():
     scheme.reset(inputs(p, torch.zeros(1, 2), torch.full((1, 2, 12), 0.2)))
     lidar = torch.full((1, 2, 12), 0.2)
     lidar[0, 0, [0, 5]] = 0.0
-    terms = scheme.components(inputs(p, torch.zeros(1, 2), lidar))
+    terms = scheme.terms(inputs(p, torch.zeros(1, 2), lidar))
     assert torch.allclose(terms["collision"], torch.tensor([[-0.8, 0.0]]))
     assert torch.equal(terms["tracking"], torch.zeros(1, 2))
     assert torch.equal(terms["distance"], torch.zeros(1, 2))
@@ -79,7 +88,7 @@ def test_partial_reset_only_rebases_masked_envs():
     s = SimpleReward(cfg)
     s.reset(inputs(far, torch.zeros(2, 2), lid))
     s.reset(inputs(near, torch.zeros(2, 2), lid), torch.tensor([False, True]))
-    r = s(inputs(near, torch.zeros(2, 2), lid))
+    r, _ = s(inputs(near, torch.zeros(2, 2), lid))
     assert (r[0] > 0).all() and torch.equal(r[1], torch.zeros(2))
 
 
@@ -91,7 +100,7 @@ def test_single_robot_has_no_distance_term_and_reset_is_required():
         s(inputs(p, torch.zeros(1, 2), torch.full((1, 1, 12), 0.2)))
     s.reset(inputs(p, torch.zeros(1, 2), torch.full((1, 1, 12), 0.2)))
     assert torch.equal(
-        s.components(inputs(p, torch.zeros(1, 2), torch.full((1, 1, 12), 0.2)))["distance"],
+        s.terms(inputs(p, torch.zeros(1, 2), torch.full((1, 1, 12), 0.2)))["distance"],
         torch.zeros(1, 1),
     )
 
@@ -104,9 +113,72 @@ def test_make_reward_scheme():
         make_reward_scheme("fancy", cfg)
 
 
-def test_gibbs_reward_without_energies_is_not_implemented(monkeypatch):
-    import flocking.energies as energies
+def test_make_reward_scheme_refuses_misplaced_coefficients():
+    cfg = FlockingConfig()
+    with pytest.raises(ValueError, match="coefficients are for reward='gibbs'"):
+        make_reward_scheme("simple", cfg, GibbsCoefficients())
+    with pytest.raises(TypeError, match="GibbsCoefficients"):
+        GibbsReward(cfg, coefficients={"c_v": 1.0})
 
-    monkeypatch.delattr(energies, "local_rewards")
-    with pytest.raises(NotImplementedError, match="local_rewards"):
-        GibbsReward(FlockingConfig())
+
+def test_gibbs_reward_is_exp_of_minus_its_terms():
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    p = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [3.0, 3.0]]])
+    d = torch.cdist(p, p)
+    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
+    z = torch.zeros_like(p)
+    inp = RewardInputs(
+        p,
+        z,
+        torch.zeros(1, 2),
+        torch.zeros(1, 2),
+        z,
+        torch.full((1, 3, 12), 0.2),
+        d,
+        nb,
+        torch.zeros(1, 3, dtype=torch.bool),
+    )
+    rewards, terms = GibbsReward(cfg)(inp)
+    assert set(terms) == {"psi_t", "psi_k", "psi_c", "psi_o", "psi_b", "psi_d", "psi_v"}
+    want = energies.local_rewards(
+        p, z, torch.zeros(1, 2), torch.zeros(1, 2), z, torch.full((1, 3, 12), 0.2), nb
+    )
+    assert torch.allclose(rewards, want)
+    assert torch.allclose(rewards, torch.exp(-sum(terms.values())))
+
+
+class Spacing(RewardScheme):
+    """A user-written scheme: terms only, combined by the default sum."""
+
+    name = "spacing"
+
+    def terms(self, inputs):
+        d = inputs.distances.masked_fill(~inputs.neighbours, 0.0)
+        return {"spacing": d.sum(-1), "collision": -inputs.collided.float()}
+
+
+def test_user_scheme_terms_reach_info_like_the_builtin_ones():
+    cfg = FlockingConfig(n_agents=4, n_obstacles=2)
+    env = FlockingEnv(cfg, 2, reward=Spacing(cfg), seed=0)
+    assert env.scheme == "spacing" and not env.discrete  # the base class's interface
+    env.reset(seed=0)
+    _, rew, _, _, info = env.step(torch.zeros(2, 4, 2))
+    terms = info["reward_terms"]
+    assert set(terms) == {"spacing", "collision"}
+    assert torch.equal(rew, terms["spacing"] + terms["collision"])
+    # the same positions give the same spacing term the scheme computes by itself
+    d = torch.cdist(info["positions"], info["positions"])
+    want = torch.where(info["neighbours"], d, 0.0).sum(-1)
+    assert torch.allclose(terms["spacing"], want, atol=1e-5)
+
+
+def test_a_scheme_must_return_terms():
+    class Empty(RewardScheme):
+        def terms(self, inputs):
+            return {}
+
+    cfg = FlockingConfig(n_agents=2, n_obstacles=0)
+    env = FlockingEnv(cfg, 1, reward=Empty(cfg), seed=0)
+    env.reset()
+    with pytest.raises(ValueError, match="returned no terms"):
+        env.step(torch.zeros(1, 2, 2))
