@@ -17,7 +17,7 @@ import torch
 
 from book.common import Checks
 from flocking.config import REPORT_CONFIGURATIONS
-from flocking.controllers import REPORT_TABLES, evaluate_controllers, format_table
+from flocking.evaluation import EVALUATION_SEED, REPORT_TABLES, evaluate_controllers, format_table
 from flocking.metrics import flocking_order, success_rate
 
 
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2, help="episodes per configuration")
     parser.add_argument("--steps", type=int, default=None, help="steps per episode (default T)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=EVALUATION_SEED)
     args = parser.parse_args(argv)
     book = Checks("Chapter 6")
     definitions(book)

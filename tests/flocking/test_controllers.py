@@ -10,16 +10,20 @@ import torch
 
 from flocking.config import FlockingConfig
 from flocking.controllers import (
-    Evaluation,
     OlfatiSaber,
     Reynolds,
     bump,
-    evaluate_controllers,
-    format_table,
-    rollout,
     sigma_grad,
     sigma_norm,
 )
+from flocking.evaluation import ControllerActor, Evaluation, evaluate_controllers, format_table
+from flocking.evaluation import rollout as evaluation_rollout
+
+
+def rollout(controller, config, episodes, **kw):
+    m = evaluation_rollout(ControllerActor(controller), config, episodes, **kw)
+    return m.success, m.order
+
 
 F64 = torch.float64
 
