@@ -57,3 +57,9 @@ __all__ = [
     "uniform_policy",
     "value_iteration",
 ]
+
+# PPO (rl.ppo): appended here so the imports above stay untouched by this addition.
+from rl import ppo  # noqa: E402
+from rl.ppo import PPO, GymVectorEnv, MLPActorCritic, PPOConfig, compute_gae  # noqa: E402
+
+__all__ += ["PPO", "GymVectorEnv", "MLPActorCritic", "PPOConfig", "compute_gae", "ppo"]
