@@ -172,8 +172,8 @@ def markov_section(book: Checks) -> None:
     )
     table = np.zeros((2, 2, 2, 2))
     table[0, 0, 0, 0] = table[1, 1, 1, 1] = 0.5
-    equal = pgm.Factor("ABCD", [2, 2, 2, 2], table, allow_zero=True)
-    two_edges = pgm.UndirectedGraph("ABCD", [("A", "B"), ("C", "D")])
+    equal = pgm.Factor(list("ABCD"), [2, 2, 2, 2], table, allow_zero=True)
+    two_edges = pgm.UndirectedGraph(list("ABCD"), [("A", "B"), ("C", "D")])
     r = pgm.markov_properties(equal, two_edges)
     book.compare(
         "P(0000)=P(1111)=1/2 on A-B, C-D is an MRF (Def. 2.5) with the global property",

@@ -38,7 +38,7 @@ ValueError: factor over ('A',) has a value that is not positive (Definition 2.1 
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Iterable, Mapping, Sequence
+from collections.abc import Container, Hashable, Iterable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -47,13 +47,42 @@ Variable = Hashable
 Assignment = Mapping[Variable, int]
 
 
+def as_variables(
+    variables: Variable | Iterable[Variable], known: Container[Variable] | None = None
+) -> tuple[Variable, ...]:
+    """The variable names a caller passed, as a tuple: the one rule every ``pgm`` routine follows.
+
+    A single name stands for one variable: a string (``"X1"`` is the variable X1, not ``X``
+    and ``1``), anything that is not iterable (``3``), or, where ``known`` (the model's variables)
+    is given, a hashable that is one of them (a grid site ``(0, 0)``). Anything else iterable is a
+    list of names.
+
+    >>> as_variables("X1"), as_variables(["A", "B"]), as_variables(3)
+    (('X1',), ('A', 'B'), (3,))
+    >>> as_variables((0, 1), known={(0, 1), (1, 1)}), as_variables((0, 1))
+    (((0, 1),), (0, 1))
+    """
+    if isinstance(variables, str | bytes):
+        return (variables,)
+    if known is not None and isinstance(variables, Hashable):
+        try:
+            if variables in known:
+                return (variables,)
+        except TypeError:  # an unhashable part inside a tuple
+            pass
+    if not isinstance(variables, Iterable):
+        return (variables,)
+    return tuple(variables)
+
+
 class Factor:
     """A table ``phi(x_1, ..., x_n) > 0`` over named discrete variables (Definition 2.1).
 
     Parameters
     ----------
     variables:
-        The variables' names (any hashables, usually strings); no repeats.
+        The variables' names (any hashables, usually strings); no repeats. A single string is one
+        variable (``Factor("X1", [2], ...)`` is a factor over X1; see :func:`as_variables`).
     cardinality:
         ``cardinality[i]`` is the number of values variable ``i`` takes, values ``0..cardinality[i]-1``.
     values:
@@ -71,13 +100,14 @@ class Factor:
 
     def __init__(
         self,
-        variables: Iterable[Variable],
+        variables: Variable | Iterable[Variable],
         cardinality: Iterable[int],
         values: Any,
         *,
         allow_zero: bool = False,
     ) -> None:
-        variables = tuple(variables)
+        variables = as_variables(variables)
+        cardinality = (cardinality,) if isinstance(cardinality, int | np.integer) else cardinality
         cardinality = tuple(cardinality)
         if len(set(variables)) != len(variables):
             repeated = sorted({str(v) for v in variables if variables.count(v) > 1})
@@ -135,18 +165,19 @@ class Factor:
     # -- construction -------------------------------------------------------------------------
     @classmethod
     def from_energy(
-        cls, variables: Iterable[Variable], cardinality: Iterable[int], energies: Any
+        cls, variables: Variable | Iterable[Variable], cardinality: Iterable[int], energies: Any
     ) -> Factor:
         """The factor phi = exp(-psi) of an energy table psi (Section 2.1, after Definition 2.3).
 
         >>> Factor.from_energy(["X"], [2], [0.0, np.log(2.0)]).values
         array([1. , 0.5])
         """
+        variables = as_variables(variables)
         psi = np.asarray(energies, dtype=np.float64)
         if np.isnan(psi).any():
-            raise ValueError(f"energy table over {tuple(variables)} contains NaN")
+            raise ValueError(f"energy table over {variables} contains NaN")
         if np.isposinf(psi).any() or np.isneginf(psi).any():
-            raise ValueError(f"energy table over {tuple(variables)} contains an infinite energy")
+            raise ValueError(f"energy table over {variables} contains an infinite energy")
         with np.errstate(over="ignore", under="ignore"):
             return cls(variables, cardinality, np.exp(-psi))
 
@@ -263,18 +294,18 @@ class Factor:
             ) from None
 
     # -- operations ---------------------------------------------------------------------------
-    def aligned(self, variables: Sequence[Variable]) -> np.ndarray:
+    def aligned(self, variables: Variable | Sequence[Variable]) -> np.ndarray:
         """``values`` with axes permuted to ``variables`` (a permutation of the scope)."""
-        variables = tuple(variables)
+        variables = as_variables(variables, self._index)
         if sorted(map(repr, variables)) != sorted(map(repr, self._variables)) or len(
             variables
         ) != len(self._variables):
             raise ValueError(f"{variables} is not a permutation of the scope {self._variables}")
         return np.transpose(self._values, [self._index[v] for v in variables])
 
-    def transpose(self, variables: Sequence[Variable]) -> Factor:
+    def transpose(self, variables: Variable | Sequence[Variable]) -> Factor:
         """The same factor with its axes in the order ``variables``."""
-        variables = tuple(variables)
+        variables = as_variables(variables, self._index)
         values = self.aligned(variables)
         return Factor._trusted(
             variables, tuple(self.cardinality_of(v) for v in variables), values, self._allow_zero
@@ -303,19 +334,27 @@ class Factor:
         return tuple(variables), tuple(cardinality)
 
     def __mul__(self, other: Factor | float) -> Factor:
-        """The factor product: (phi * psi)(x) = phi(x_phi) psi(x_psi), variables aligned by name."""
+        """The factor product: (phi * psi)(x) = phi(x_phi) psi(x_psi), variables aligned by name.
+
+        A product whose entries exceed the float range (about 1.8e308) is refused rather than
+        returned with ``inf`` in it; :class:`~pgm.gibbs.GibbsDistribution` keeps such models in
+        scaled form.
+        """
         if isinstance(other, int | float | np.floating | np.integer) and not isinstance(
             other, bool
         ):
             if not np.isfinite(other) or other <= 0:
                 raise ValueError(f"a factor can only be scaled by a positive number; got {other}")
-            return Factor._trusted(
-                self._variables, self._cardinality, self._values * float(other), self._allow_zero
-            )
+            with np.errstate(over="ignore"):
+                values = self._values * float(other)
+            _check_no_overflow(values, self._variables)
+            return Factor._trusted(self._variables, self._cardinality, values, self._allow_zero)
         if not isinstance(other, Factor):
             return NotImplemented
         variables, cardinality = self._union(other)
-        values = self._broadcast_to(variables) * other._broadcast_to(variables)
+        with np.errstate(over="ignore"):
+            values = self._broadcast_to(variables) * other._broadcast_to(variables)
+        _check_no_overflow(values, variables)
         values = np.broadcast_to(values, cardinality)
         return Factor._trusted(
             variables, cardinality, values, self._allow_zero or other._allow_zero
@@ -338,9 +377,9 @@ class Factor:
             variables, cardinality, values, self._allow_zero or other._allow_zero
         )
 
-    def marginalize(self, variables: Iterable[Variable]) -> Factor:
+    def marginalize(self, variables: Variable | Iterable[Variable]) -> Factor:
         """Sum the given variables out: (sum_{x_V} phi)(x_rest). Returns a new factor."""
-        variables = list(variables)
+        variables = as_variables(variables, self._index)
         axes = tuple(sorted({self._axis(v) for v in variables}))
         keep = tuple(i for i in range(len(self._variables)) if i not in axes)
         return Factor._trusted(
@@ -350,9 +389,9 @@ class Factor:
             self._allow_zero,
         )
 
-    def maximize(self, variables: Iterable[Variable]) -> Factor:
+    def maximize(self, variables: Variable | Iterable[Variable]) -> Factor:
         """Max the given variables out: (max_{x_V} phi)(x_rest)."""
-        variables = list(variables)
+        variables = as_variables(variables, self._index)
         axes = tuple(sorted({self._axis(v) for v in variables}))
         keep = tuple(i for i in range(len(self._variables)) if i not in axes)
         return Factor._trusted(
@@ -362,9 +401,9 @@ class Factor:
             self._allow_zero,
         )
 
-    def keep(self, variables: Iterable[Variable]) -> Factor:
+    def keep(self, variables: Variable | Iterable[Variable]) -> Factor:
         """Sum out every variable *not* in ``variables``; the result's axes follow ``variables``."""
-        variables = tuple(variables)
+        variables = as_variables(variables, self._index)
         for v in variables:
             self._axis(v)
         out = self.marginalize([v for v in self._variables if v not in set(variables)])
@@ -436,6 +475,16 @@ class Factor:
         return self.allclose(other, rtol=0.0)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def _check_no_overflow(values: np.ndarray, variables: tuple[Variable, ...]) -> None:
+    if not np.isfinite(values).all():
+        raise ValueError(
+            f"the factor product over {variables} overflows the float range (an entry is above "
+            "1.8e308); multiply energies instead (psi = -log phi adds), or put the factors in a "
+            "GibbsDistribution, whose probability(), joint() and log_partition_function() are "
+            "computed in scaled form"
+        )
 
 
 def _first(mask: np.ndarray, variables: tuple[Variable, ...]) -> dict[Variable, int]:

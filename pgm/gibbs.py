@@ -25,12 +25,20 @@ variable elimination in log space, never by building the joint table.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from pgm.factor import Assignment, Factor, Variable, cardinalities, product
+from pgm.factor import Assignment, Factor, Variable, as_variables, cardinalities
 from pgm.graph import UndirectedGraph
+from pgm.inference.common import zero_probability
+from pgm.inference.elimination import (
+    elimination_order,
+    forward_sample,
+    log_partition_function,
+    variable_elimination,
+)
 
 #: Largest joint table (number of entries) that ``joint()`` and the brute-force paths will build.
 MAX_JOINT_ENTRIES = 1 << 24
@@ -56,6 +64,7 @@ class GibbsDistribution:
         self._cardinality = cardinality
         self._log_z: float | None = None
         self._order: list[Variable] | None = None
+        self._table: tuple[np.ndarray, float] | None = None
 
     @property
     def factors(self) -> tuple[Factor, ...]:
@@ -105,6 +114,10 @@ class GibbsDistribution:
         unknown = [v for v in assignment if v not in self._cardinality]
         if unknown:
             raise KeyError(f"assignment names variables {unknown} not in {self.variables}")
+        for v, k in self._cardinality.items():
+            x = assignment[v]
+            if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
+                raise ValueError(f"value {x!r} of variable {v!r} is not one of 0..{k - 1}")
 
     # -- normalisation ----------------------------------------------------------------------
     def elimination_order(
@@ -117,7 +130,9 @@ class GibbsDistribution:
         out of a good order costs at most one extra variable in the tables that hold it. With
         evidence, a fresh order for the graph without the observed variables.
         """
-        exclude = list(exclude)
+        exclude = list(as_variables(exclude, self._cardinality))
+        if eliminate is not None:
+            eliminate = as_variables(eliminate, self._cardinality)
         if exclude:
             return self._find_order(eliminate, exclude)
         if self._order is None:
@@ -133,48 +148,100 @@ class GibbsDistribution:
     def _find_order(
         self, eliminate: Iterable[Variable] | None, exclude: Iterable[Variable]
     ) -> list[Variable]:
-        from pgm.inference.elimination import elimination_order
-
         return elimination_order(self._factors, eliminate, exclude=exclude)
 
-    def log_partition_function(self) -> float:
-        """log Z, by variable elimination in log space (no joint table is built)."""
-        if self._log_z is None:
-            from pgm.inference.elimination import log_partition_function
+    def _scaled_joint(self) -> tuple[np.ndarray, float]:
+        """(t, log m) with prod_c phi_c(x) = t[x] * m, axes in ``variables`` order.
 
+        The plain product when it fits the float range (exact for integer tables: Z = 406740 for
+        Example 2.1); otherwise the product of the log tables, shifted by its largest entry, so
+        that factors of 1e300 give the right P(x) rather than inf / inf = NaN.
+        """
+        if self._table is None:
+            self._check_small("the joint table")
+            variables = self.variables
+            shape = self.cardinality
+            with np.errstate(over="ignore", under="ignore"):
+                t = np.ones(shape)
+                for f in self._factors:
+                    t = t * f._broadcast_to(variables)
+            underflow = not t.all() and not any(f.allow_zero for f in self._factors)
+            if np.isfinite(t).all() and not underflow:
+                self._table = (np.broadcast_to(t, shape).copy(), 0.0)
+            else:
+                log_t = np.zeros(shape)
+                for f in self._factors:
+                    with np.errstate(divide="ignore"):
+                        log_t = log_t + np.log(f._broadcast_to(variables))
+                m = float(log_t.max())
+                if not math.isfinite(m):  # every entry zero
+                    self._table = (np.zeros(shape), -math.inf)
+                else:
+                    self._table = (np.exp(log_t - m), m)
+            self._table[0].setflags(write=False)
+        return self._table
+
+    def log_partition_function(self) -> float:
+        """log Z, by variable elimination in log space (no joint table is built); -inf when the
+        model gives every assignment probability zero."""
+        if self._log_z is None:
             self._log_z = log_partition_function(self._factors, order=self.elimination_order())
         return self._log_z
 
     def partition_function(self) -> float:
         """Z = sum_x prod_c phi_c(x_c) (Definition 2.3).
 
-        Summed exactly over the joint table when that is small, else exp(log Z) from variable
-        elimination (which overflows to ``inf`` only when Z itself exceeds the float range).
+        Summed exactly over the joint table when that is small and inside the float range, else
+        exp(log Z) from variable elimination (``inf`` only when Z itself exceeds the float range).
         """
         if self._n_entries() <= MAX_JOINT_ENTRIES:
-            return product(self._factors).sum()
-        return float(np.exp(self.log_partition_function()))
+            t, log_m = self._scaled_joint()
+            if log_m == 0.0:
+                return float(t.sum())
+        with np.errstate(over="ignore"):  # inf only where Z itself exceeds the float range
+            return float(np.exp(self.log_partition_function()))
 
     def probability(self, assignment: Assignment) -> float:
-        """P(x) = prod_c phi_c(x_c) / Z at a full assignment."""
+        """P(x) = prod_c phi_c(x_c) / Z at a full assignment.
+
+        Computed in scaled form (right even where prod_c phi_c overflows the float range); a model
+        whose factors are zero everywhere (Z = 0) is a ValueError, not NaN.
+        """
+        self._check_assignment(assignment)
         if self._n_entries() <= MAX_JOINT_ENTRIES:
-            return self.unnormalized(assignment) / self.partition_function()
-        return float(np.exp(-self.energy(assignment) - self.log_partition_function()))
+            t, log_m = self._scaled_joint()
+            total = float(t.sum())
+            if not total > 0:
+                raise zero_probability(f"{type(self).__name__}.probability", {})
+            index = tuple(assignment[v] for v in self.variables)
+            return float(t[index] / total)
+        log_z = self.log_partition_function()
+        if log_z == -math.inf:
+            raise zero_probability(f"{type(self).__name__}.probability", {})
+        return float(np.exp(-self.energy(assignment) - log_z))
 
     def joint(self) -> Factor:
-        """The normalised joint table P(x) over ``variables`` (for small models)."""
+        """The normalised joint table P(x) over ``variables`` (for small models; in scaled form,
+        so right even where prod_c phi_c overflows the float range)."""
         self._check_small("joint()")
-        return product(self._factors).transpose(self.variables).normalize()
+        t, _ = self._scaled_joint()
+        total = float(t.sum())
+        if not total > 0:
+            raise zero_probability(f"{type(self).__name__}.joint", {})
+        allow_zero = any(f.allow_zero for f in self._factors)
+        return Factor._trusted(self.variables, self.cardinality, t / total, allow_zero)
 
     # -- queries ----------------------------------------------------------------------------
-    def marginal(self, variables: Sequence[Variable]) -> Factor:
-        """P(x_V), the normalised marginal over ``variables`` (in that axis order)."""
+    def marginal(self, variables: Variable | Sequence[Variable]) -> Factor:
+        """P(x_V), the normalised marginal over ``variables`` (in that axis order; one name, such
+        as ``"A"``, is one variable)."""
         return self.conditional(variables, {})
 
-    def conditional(self, query: Sequence[Variable], evidence: Mapping[Variable, int]) -> Factor:
+    def conditional(
+        self, query: Variable | Sequence[Variable], evidence: Mapping[Variable, int]
+    ) -> Factor:
         """P(x_Q | x_E = e), a normalised table over ``query`` (exact, by variable elimination)."""
-        from pgm.inference.elimination import variable_elimination
-
+        query = as_variables(query, self._cardinality)
         hidden = [v for v in self._cardinality if v not in evidence and v not in query]
         order = self.elimination_order(
             hidden, exclude=[v for v in evidence if v in self._cardinality]
@@ -204,8 +271,6 @@ class GibbsDistribution:
             p = self.joint().values.ravel()
             flat = rng.choice(p.size, size=int(n), p=p / p.sum())
             return np.stack(np.unravel_index(flat, self.cardinality), axis=1).astype(np.int64)
-        from pgm.inference.elimination import forward_sample
-
         return forward_sample(self._factors, self.variables, int(n), rng)
 
     def __repr__(self) -> str:

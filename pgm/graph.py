@@ -18,7 +18,7 @@ False
 
 A chain A - B - C, in which B separates A from C:
 
->>> chain = UndirectedGraph("ABC", [("A", "B"), ("B", "C")])
+>>> chain = UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])
 >>> chain.separates({"A"}, {"C"}, {"B"})
 True
 >>> chain.cliques()
@@ -28,6 +28,8 @@ True
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable
+
+from pgm.factor import as_variables
 
 Vertex = Hashable
 
@@ -39,9 +41,9 @@ class UndirectedGraph:
     """
 
     def __init__(
-        self, vertices: Iterable[Vertex], edges: Iterable[tuple[Vertex, Vertex]] = ()
+        self, vertices: Vertex | Iterable[Vertex], edges: Iterable[tuple[Vertex, Vertex]] = ()
     ) -> None:
-        vertices = tuple(vertices)
+        vertices = as_variables(vertices)
         if len(set(vertices)) != len(vertices):
             raise ValueError(f"graph has a repeated vertex among {vertices}")
         self._vertices = vertices
@@ -78,8 +80,8 @@ class UndirectedGraph:
     def _sorted(self, vs: Iterable[Vertex]) -> list[Vertex]:
         return sorted(vs, key=self._order.__getitem__)
 
-    def _check(self, vs: Iterable[Vertex], name: str) -> set[Vertex]:
-        vs = set(vs)
+    def _check(self, vs: Vertex | Iterable[Vertex], name: str) -> set[Vertex]:
+        vs = set(as_variables(vs, self._adj))  # one vertex ("A") or several
         unknown = [v for v in vs if v not in self._adj]
         if unknown:
             raise ValueError(f"{name} contains vertices not in the graph: {unknown}")
@@ -94,7 +96,9 @@ class UndirectedGraph:
         self._check([v], "vertex")
         return set(self._adj[v])
 
-    def reachable(self, sources: Iterable[Vertex], blocked: Iterable[Vertex] = ()) -> set[Vertex]:
+    def reachable(
+        self, sources: Vertex | Iterable[Vertex], blocked: Vertex | Iterable[Vertex] = ()
+    ) -> set[Vertex]:
         """Vertices joined to ``sources`` by a path that is active given ``blocked`` (Def. 2.7).
 
         Sources inside ``blocked`` start no path.
@@ -110,7 +114,12 @@ class UndirectedGraph:
                     frontier.append(w)
         return seen
 
-    def separates(self, i: Iterable[Vertex], j: Iterable[Vertex], k: Iterable[Vertex]) -> bool:
+    def separates(
+        self,
+        i: Vertex | Iterable[Vertex],
+        j: Vertex | Iterable[Vertex],
+        k: Vertex | Iterable[Vertex],
+    ) -> bool:
         """sep_G(I; J | K): no path from I to J is active given K (Definitions 2.7-2.8).
 
         A path's end points count as its vertices, so a vertex of I or J that lies in K starts or

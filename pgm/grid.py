@@ -30,6 +30,7 @@ import numpy as np
 
 from pgm.factor import Factor
 from pgm.gibbs import GibbsDistribution
+from pgm.inference.elimination import elimination_order
 
 
 class GridMRF(GibbsDistribution):
@@ -84,6 +85,7 @@ class GridMRF(GibbsDistribution):
         self._cardinality = {(r, c): k for r in range(rows) for c in range(cols)}
         self._log_z = None
         self._order = None
+        self._table = None
 
     @cached_property
     def _factors(self) -> tuple[Factor, ...]:  # type: ignore[override]
@@ -117,8 +119,6 @@ class GridMRF(GibbsDistribution):
 
     def _find_order(self, eliminate, exclude) -> list:  # type: ignore[override]
         """The cheapest of min-fill and the two band orders (width min(rows, cols))."""
-        from pgm.inference.elimination import elimination_order
-
         return elimination_order(
             self.factors, eliminate, exclude=exclude, candidates=self.band_orders()
         )

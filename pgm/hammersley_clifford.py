@@ -49,8 +49,8 @@ A chain A - B - C with A ⟂ C | B is Gibbs over the chain's cliques; on a chain
 distribution is refused, and so is any distribution with a zero:
 
 >>> from pgm.factor import Factor
->>> chain = GibbsDistribution([Factor("AB", [2, 2], [[3, 1], [1, 3]]),
-...                            Factor("BC", [2, 2], [[1, 2], [5, 1]])])
+>>> chain = GibbsDistribution([Factor(["A", "B"], [2, 2], [[3, 1], [1, 3]]),
+...                            Factor(["B", "C"], [2, 2], [[1, 2], [5, 1]])])
 >>> g = chain.markov_network()
 >>> [f.variables for f in hammersley_clifford(chain, g).factors]
 [('A',), ('B',), ('C',), ('A', 'B'), ('B', 'C')]

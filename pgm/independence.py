@@ -55,8 +55,8 @@ independent:
 >>> from pgm.factor import Factor
 >>> from pgm.graph import UndirectedGraph
 >>> table = np.zeros((2, 2, 2, 2)); table[0, 0, 0, 0] = table[1, 1, 1, 1] = 0.5
->>> P = Factor("ABCD", [2, 2, 2, 2], table, allow_zero=True)
->>> report = markov_properties(P, UndirectedGraph("ABCD", [("A", "B"), ("C", "D")]))
+>>> P = Factor(list("ABCD"), [2, 2, 2, 2], table, allow_zero=True)
+>>> report = markov_properties(P, UndirectedGraph(list("ABCD"), [("A", "B"), ("C", "D")]))
 >>> report.pairwise, report.local, report.global_markov
 (True, True, False)
 >>> print(report.global_counterexample)
@@ -70,7 +70,7 @@ chain A - B - C, which asserts A ⟂ C | B:
 >>> mad = mutually_assured_destruction()
 >>> markov_properties(mad, mad.markov_network()).holds
 True
->>> chain = markov_properties(mad, UndirectedGraph("ABC", [("A", "B"), ("B", "C")]))
+>>> chain = markov_properties(mad, UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")]))
 >>> chain.holds, chain.pairwise_counterexample.triple
 (False, (('A',), ('C',), ('B',)))
 >>> is_independent(mad, "A", "C", given="B")
@@ -197,8 +197,8 @@ def is_independent(
     g = phi_BC):
 
     >>> from pgm.factor import Factor
-    >>> chain = GibbsDistribution([Factor("AB", [2, 2], [[3, 1], [1, 3]]),
-    ...                            Factor("BC", [2, 2], [[1, 2], [5, 1]])])
+    >>> chain = GibbsDistribution([Factor(["A", "B"], [2, 2], [[3, 1], [1, 3]]),
+    ...                            Factor(["B", "C"], [2, 2], [[1, 2], [5, 1]])])
     >>> is_independent(chain, "A", "C"), is_independent(chain, "A", "C", given="B")
     (False, True)
     >>> is_independent(chain, "A", ["B", "C"], given="A")
@@ -349,7 +349,7 @@ def markov_properties(
     ``max_vertices`` vertices are refused.
 
     >>> from pgm.examples import mutually_assured_destruction
-    >>> g = UndirectedGraph("ABC", [("A", "B"), ("B", "C")])
+    >>> g = UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])
     >>> report = markov_properties(mutually_assured_destruction(), g)
     >>> report.pairwise, report.local, report.global_markov
     (False, False, False)

@@ -34,12 +34,12 @@ from __future__ import annotations
 import math
 import string
 from collections.abc import Iterable, Mapping, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, cardinalities
-from pgm.inference.common import check_evidence
+from pgm.factor import Factor, Variable, as_variables, cardinalities
+from pgm.inference.common import check_evidence, factors_of, zero_probability
 
 
 class _Table(NamedTuple):
@@ -102,6 +102,11 @@ def _combine(
     scale = 0.0
     constant = 1.0
     operands, spec = [], []
+    held = {u for t in tables for u in t.vars}
+    for v in out_vars:
+        if v not in held:  # a message over a separator variable no input holds: constant in it
+            operands.append(np.ones(card[v]))
+            spec.append(letters[v])
     for t in tables:
         scale += t.log_scale
         if t.vars:
@@ -131,7 +136,7 @@ def _combine_in_logs(
 ) -> _Table:
     """The slow, safe way for products that underflow even when scaled: all in log space."""
     full = tuple(dict.fromkeys([v for t in tables for v in t.vars] + list(out_vars)))
-    total = np.zeros([card[v] for v in full])
+    total = np.zeros([card[v] for v in full])  # out_vars no table holds stay constant (0 in logs)
     for t in tables:
         perm = np.transpose(np.log(t.values), [t.vars.index(v) for v in full if v in t.vars])
         total = total + perm.reshape([card[v] if v in t.vars else 1 for v in full])
@@ -172,7 +177,7 @@ def order_cost(
     factors: Iterable[Factor], order: Sequence[Variable], exclude: Iterable[Variable] = ()
 ) -> OrderCost:
     """The :class:`OrderCost` of eliminating ``order``, in turn (no table is built)."""
-    factors = list(factors)
+    factors = factors_of(factors, "order_cost")
     card = cardinalities(factors)
     adj = _graph(factors, set(exclude))
     width, total, largest = 0, 0, 0
@@ -267,13 +272,13 @@ def elimination_order(
     >>> [order_cost(g, elimination_order(g, heuristic=h)) for h in ("min-fill", "natural")]
     [OrderCost(width=10, total=9822, largest=2048), OrderCost(width=8, total=26614, largest=512)]
     """
-    factors = list(factors)
+    factors = factors_of(factors, "elimination_order")
     card = cardinalities(factors)
-    exclude = set(exclude)
+    exclude = set(as_variables(exclude, card))
     if eliminate is None:
         todo = [v for v in card if v not in exclude]
     else:
-        todo = list(dict.fromkeys(eliminate))
+        todo = list(dict.fromkeys(as_variables(eliminate, card)))
     for v in todo:
         if v not in card:
             raise ValueError(f"cannot eliminate {v!r}: no factor mentions it")
@@ -351,8 +356,12 @@ def log_partition_function(
     evidence: Mapping[Variable, int] | None = None,
     order: Sequence[Variable] | None = None,
 ) -> float:
-    """log Z = log sum_x prod_c phi_c(x_c) (with the evidence variables clamped, if any)."""
-    factors = list(factors)
+    """log Z = log sum_x prod_c phi_c(x_c) (with the evidence variables clamped, if any).
+
+    ``factors`` may also be a :class:`~pgm.gibbs.GibbsDistribution` (or one Factor). The result is
+    -inf when the evidence (or, with none, every assignment) has probability zero.
+    """
+    factors = factors_of(factors, "log_partition_function")
     card = cardinalities(factors)
     evidence = check_evidence(evidence, card)
     tables = _tables(factors, evidence)
@@ -368,7 +377,7 @@ def log_partition_function(
 def _check_order(order: Sequence[Variable], needed: Iterable[Variable]) -> list[Variable]:
     """``order`` restricted to ``needed``, which it must list, each variable once."""
     needed = set(needed)
-    given = list(order)
+    given = list(as_variables(order, needed))
     kept = [v for v in given if v in needed]
     if len(set(given)) != len(given) or set(kept) != needed:
         raise ValueError(
@@ -379,20 +388,24 @@ def _check_order(order: Sequence[Variable], needed: Iterable[Variable]) -> list[
 
 
 def variable_elimination(
-    factors: Iterable[Factor],
-    query: Sequence[Variable],
+    factors: Any,
+    query: Variable | Sequence[Variable],
     evidence: Mapping[Variable, int] | None = None,
     order: Sequence[Variable] | None = None,
 ) -> Factor:
     """P(x_Q | x_E = e) by variable elimination: a normalised Factor over ``query``, in that order.
 
-    ``order`` is the order in which the non-query, non-evidence variables are summed out (it may
-    list the others too; they are skipped); by default :func:`elimination_order`'s. A query
-    variable may not also be evidence.
+    ``factors`` is a list of factors, one Factor, or a :class:`~pgm.gibbs.GibbsDistribution`
+    (whose own elimination order is then used, as the other inference routines accept one).
+    ``query`` is a list of variables or a single one (``"A"``). ``order`` is the order in which the
+    non-query, non-evidence variables are summed out (it may list the others too; they are
+    skipped); by default :func:`elimination_order`'s. A query variable may not also be evidence.
+    Evidence of probability zero is a ValueError (as in every inference routine).
     """
-    factors = list(factors)
+    model = factors
+    factors = factors_of(model, "variable elimination")
     card = cardinalities(factors)
-    query = tuple(query)
+    query = as_variables(query, card)
     evidence = dict(evidence or {})
     if len(set(query)) != len(query):
         raise ValueError(f"query {query} repeats a variable")
@@ -405,17 +418,23 @@ def variable_elimination(
     tables = _tables(factors, evidence)
     hidden = [v for v in card if v not in evidence and v not in query]
     if order is None:
-        order = elimination_order(factors, hidden, exclude=evidence)
+        find = getattr(model, "elimination_order", None)  # a GibbsDistribution's cached order
+        if callable(find):
+            order = find(hidden, exclude=list(evidence))
+        else:
+            order = elimination_order(factors, hidden, exclude=evidence)
     else:
         order = _check_order(order, hidden)
     tables, _ = _eliminate(tables, order, card)
-    return _normalised(_combine(tables, query, card), card)
+    return _normalised(_combine(tables, query, card), card, evidence, "variable elimination")
 
 
-def _normalised(t: _Table, card: Mapping[Variable, int]) -> Factor:
+def _normalised(
+    t: _Table, card: Mapping[Variable, int], evidence: Mapping[Variable, int], routine: str
+) -> Factor:
     total = t.values.sum()
     if not total > 0:
-        raise ValueError(f"the evidence has probability zero: P(x_{t.vars} | e) is undefined")
+        raise zero_probability(routine, evidence)
     p = t.values / total
     return Factor._trusted(t.vars, tuple(card[v] for v in t.vars), p, bool(np.any(p == 0)))
 
@@ -433,7 +452,7 @@ def forward_sample(
     variables eliminated later. Sampling X_m from psi_m, then X_{m-1} from psi_{m-1}( . , x_{N}), and
     so on back to X_1, draws exactly from P (each psi_i is proportional to P(x_i | x_{later})).
     """
-    factors = list(factors)
+    factors = factors_of(factors, "forward sampling")
     card = cardinalities(factors)
     tables = _tables(factors, {})
     order = elimination_order(factors) if order is None else _check_order(order, card)
@@ -474,7 +493,7 @@ def all_marginals(
     >>> [round(float(m[v].values[1]), 6) for v in "ABC"]
     [0.996238, 0.997001, 0.983995]
     """
-    factors = list(factors)
+    factors = factors_of(factors, "all_marginals")
     card = cardinalities(factors)
     evidence = check_evidence(evidence, card)
     free = [v for v in card if v not in evidence]
@@ -511,5 +530,6 @@ def all_marginals(
         for c in children[i]:
             others = [t for t in incoming if t is not upward[c]]
             downward[c] = _combine(others, upward[c].vars, card)
-        beliefs[order[i]] = _normalised(_combine(incoming, (order[i],), card), card)
+        belief = _combine(incoming, (order[i],), card)
+        beliefs[order[i]] = _normalised(belief, card, evidence, "all_marginals")
     return {v: beliefs[v] for v in free}

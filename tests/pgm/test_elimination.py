@@ -5,7 +5,13 @@ import itertools
 import numpy as np
 import pytest
 
-from pgm import Factor, elimination_order, log_partition_function, variable_elimination
+from pgm import (
+    Factor,
+    all_marginals,
+    elimination_order,
+    log_partition_function,
+    variable_elimination,
+)
 from pgm.examples import ising_grid, mutually_assured_destruction
 from pgm.inference.elimination import MAX_TABLE_ENTRIES, order_cost
 
@@ -230,3 +236,39 @@ def test_errors():
         elimination_order(P.factors, heuristic="random")
     with pytest.raises(ValueError, match="cannot eliminate"):
         elimination_order(P.factors, eliminate=["Z"])
+
+
+# -- all_marginals: the clique-tree pass against single-variable elimination (issue 15) ----------
+def loopy_higher_order_model(seed):
+    """Factors over 2-4 variables that close loops, with no unary factor on most variables."""
+    rng = np.random.default_rng(seed)
+    names = [f"X{i}" for i in range(6)]
+    card = {v: int(rng.integers(2, 4)) for v in names}
+    scopes = [names[0:3], names[2:5], [names[4], names[5], names[0]], [names[1], names[3]]]
+    scopes.append(list(rng.choice(names, size=4, replace=False)))
+    factors = [
+        Factor(s, [card[v] for v in s], rng.uniform(0.1, 4.0, [card[v] for v in s])) for s in scopes
+    ]
+    return factors, card
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_all_marginals_match_single_variable_elimination_on_loopy_higher_order_models(seed):
+    factors, card = loopy_higher_order_model(seed)
+    names = list(card)
+    for evidence in ({}, {names[2]: card[names[2]] - 1}, {names[0]: 0, names[4]: 1}):
+        got = all_marginals(factors, evidence)
+        assert set(got) == {v for v in names if v not in evidence}
+        for v, marginal in got.items():
+            want = variable_elimination(factors, [v], evidence)
+            assert marginal.variables == (v,)
+            assert np.allclose(marginal.values, want.values, rtol=1e-10, atol=0)
+            assert np.allclose(marginal.values, brute_query(factors, card, [v], evidence))
+
+
+def test_all_marginals_on_one_factor_over_three_variables():
+    """Issue 13: the downward message over a separator variable no input holds (einsum error)."""
+    f = Factor(["A", "B", "C"], [2, 2, 2], range(1, 9))
+    got = all_marginals([f])
+    for v in "ABC":
+        assert np.allclose(got[v].values, f.keep([v]).normalize().values, rtol=1e-12)

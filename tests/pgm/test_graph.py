@@ -48,7 +48,7 @@ def slow_separates(graph, i, j, k):
 
 
 def test_neighbours_and_edges_of_a_small_graph():
-    g = UndirectedGraph("ABCD", [("A", "B"), ("C", "B"), ("C", "D")])
+    g = UndirectedGraph(list("ABCD"), [("A", "B"), ("C", "B"), ("C", "D")])
     assert g.neighbours("B") == {"A", "C"}
     assert g.neighbours("D") == {"C"}
     assert g.edges == [("A", "B"), ("B", "C"), ("C", "D")]
@@ -113,14 +113,14 @@ def test_cliques_match_brute_force_subsets(data):
 
 def test_bad_graphs_and_queries_raise_clear_errors():
     with pytest.raises(ValueError, match="repeated vertex"):
-        UndirectedGraph("ABA")
+        UndirectedGraph(list("ABA"))
     with pytest.raises(ValueError, match="self-loop"):
-        UndirectedGraph("AB", [("A", "A")])
+        UndirectedGraph(list("AB"), [("A", "A")])
     with pytest.raises(ValueError, match="not in the graph"):
-        UndirectedGraph("AB", [("A", "C")])
+        UndirectedGraph(list("AB"), [("A", "C")])
     with pytest.raises(ValueError, match="pair of vertices"):
-        UndirectedGraph("ABC", [("A", "B", "C")])
-    g = UndirectedGraph("AB", [("A", "B")])
+        UndirectedGraph(list("ABC"), [("A", "B", "C")])
+    g = UndirectedGraph(list("AB"), [("A", "B")])
     with pytest.raises(ValueError, match="not in the graph"):
         g.neighbours("Z")
     with pytest.raises(ValueError, match="not in the graph"):

@@ -90,7 +90,7 @@ def test_violation_and_verdict_match_slow_loops(problem):
 
 
 def test_violation_reports_the_worst_assignment():
-    p = Factor("AB", [2, 2], [[0.4, 0.1], [0.1, 0.4]])
+    p = Factor(["A", "B"], [2, 2], [[0.4, 0.1], [0.1, 0.4]])
     size, where = independence_violation(p, "A", "B")
     assert size == pytest.approx(0.4 * 1.0 - 0.5 * 0.5)  # P(a,b) P() - P(a) P(b) with P() = 1
     assert where == {"A": 0, "B": 0}
@@ -120,14 +120,14 @@ def test_bad_arguments_raise_value_errors():
     with pytest.raises(ValueError, match="atol"):
         is_independent(mad, "A", "B", atol=-1)
     with pytest.raises(ValueError, match="sums to 0"):
-        is_independent(Factor("AB", [2, 2], np.zeros((2, 2)), allow_zero=True), "A", "B")
+        is_independent(Factor(["A", "B"], [2, 2], np.zeros((2, 2)), allow_zero=True), "A", "B")
     with pytest.raises(TypeError, match="Factor or GibbsDistribution"):
         is_independent(np.ones((2, 2)), 0, 1)
 
 
 # -- Markov properties -------------------------------------------------------------------------
 
-CHAIN = UndirectedGraph("ABC", [("A", "B"), ("B", "C")])
+CHAIN = UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])
 
 
 def test_triangle_gibbs_is_markov_on_triangle_but_not_on_chain():
@@ -156,28 +156,30 @@ def test_triangle_gibbs_is_markov_on_triangle_but_not_on_chain():
 def test_chain_gibbs_is_markov_on_chain():
     chain = GibbsDistribution(
         [
-            Factor("AB", [2, 3], [[3, 1, 2], [1, 3, 1]]),
-            Factor("BC", [3, 2], [[1, 2], [5, 1], [2, 2]]),
+            Factor(["A", "B"], [2, 3], [[3, 1, 2], [1, 3, 1]]),
+            Factor(["B", "C"], [3, 2], [[1, 2], [5, 1], [2, 2]]),
         ]
     )
     report = markov_properties(chain, CHAIN)
     assert report.holds and report.failures() == []
     # ... and not on the empty graph, which also asserts A ⟂ B.
-    empty = markov_properties(chain, UndirectedGraph("ABC"))
+    empty = markov_properties(chain, UndirectedGraph(list("ABC")))
     assert not empty.pairwise and not empty.global_markov
 
 
 def all_equal(names):
     values = np.zeros((2,) * len(names))
     values[(0,) * len(names)] = values[(1,) * len(names)] = 0.5
-    return Factor(names, [2] * len(names), values, allow_zero=True)
+    return Factor(list(names), [2] * len(names), values, allow_zero=True)
 
 
 def test_non_positive_pairwise_and_local_without_global():
     """Four copies of one fair coin on the graph A - B, C - D: the pairwise and local properties
     hold (given its neighbour a variable is determined) but the global one fails, because {A, B}
     and {C, D} are separated by the empty set. Positivity (Definition 2.10) is what is missing."""
-    report = markov_properties(all_equal("ABCD"), UndirectedGraph("ABCD", [("A", "B"), ("C", "D")]))
+    report = markov_properties(
+        all_equal("ABCD"), UndirectedGraph(list("ABCD"), [("A", "B"), ("C", "D")])
+    )
     assert report.pairwise and report.local and not report.global_markov and not report.holds
     assert report.global_counterexample.triple == (("A", "B"), ("C", "D"), ())
     assert report.global_counterexample.size == pytest.approx(0.25)
@@ -186,7 +188,7 @@ def test_non_positive_pairwise_and_local_without_global():
 def test_non_positive_pairwise_without_local():
     """Three copies of a coin on the empty graph: pairwise holds (given the third, two are fixed),
     local and global (A ⟂ {B, C}) fail."""
-    report = markov_properties(all_equal("ABC"), UndirectedGraph("ABC"))
+    report = markov_properties(all_equal("ABC"), UndirectedGraph(list("ABC")))
     assert report.pairwise and not report.local and not report.global_markov
     assert report.local_counterexample.triple == (("A",), ("B", "C"), ())
 
@@ -248,7 +250,7 @@ def test_global_check_equals_every_separated_triple(data):
 def test_markov_properties_errors():
     mad = mutually_assured_destruction()
     with pytest.raises(ValueError, match="vertices must be the joint's variables"):
-        markov_properties(mad, UndirectedGraph("AB", [("A", "B")]))
+        markov_properties(mad, UndirectedGraph(list("AB"), [("A", "B")]))
     with pytest.raises(ValueError, match="max_vertices"):
         markov_properties(mad, mad.markov_network(), max_vertices=2)
     with pytest.raises(TypeError, match="UndirectedGraph"):

@@ -229,12 +229,12 @@ def test_mobius_guard_catches_dependence_below_the_markov_tolerance():
     p = GibbsDistribution(
         [
             *rare,
-            Factor("AB", [2, 2], [[2, 1], [1, 3]]),
-            Factor("BC", [2, 2], [[1, 2], [2, 1]]),
-            Factor("AC", [2, 2], [[1, 1], [1, 1.5]]),
+            Factor(["A", "B"], [2, 2], [[2, 1], [1, 3]]),
+            Factor(["B", "C"], [2, 2], [[1, 2], [2, 1]]),
+            Factor(["A", "C"], [2, 2], [[1, 1], [1, 1.5]]),
         ]
     )
-    chain = UndirectedGraph("ABC", [("A", "B"), ("B", "C")])
+    chain = UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])
     assert markov_properties(p, chain).holds  # to within atol = 1e-9
     assert not markov_properties(p, chain, atol=0.0).holds
     with pytest.raises(ValueError, match=r"Möbius term psi_\('A', 'C'\).*not a clique") as err:
@@ -243,8 +243,8 @@ def test_mobius_guard_catches_dependence_below_the_markov_tolerance():
 
 
 def test_hammersley_clifford_argument_errors():
-    p = GibbsDistribution([Factor("AB", [2, 2], [[1, 2], [3, 4]])])
+    p = GibbsDistribution([Factor(["A", "B"], [2, 2], [[1, 2], [3, 4]])])
     with pytest.raises(ValueError, match="must be the joint's variables"):
-        hammersley_clifford(p, UndirectedGraph("ABC", [("A", "B")]))
+        hammersley_clifford(p, UndirectedGraph(list("ABC"), [("A", "B")]))
     with pytest.raises(TypeError, match="UndirectedGraph"):
         hammersley_clifford(p, None)
