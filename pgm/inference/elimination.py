@@ -39,7 +39,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pgm.factor import Factor, Variable, as_variables, cardinalities
-from pgm.inference.common import check_evidence, factors_of, zero_probability
+from pgm.inference.common import check_evidence, factors_of, has_zeros, zero_probability
 
 
 class _Table(NamedTuple):
@@ -533,3 +533,23 @@ def all_marginals(
         belief = _combine(incoming, (order[i],), card)
         beliefs[order[i]] = _normalised(belief, card, evidence, "all_marginals")
     return {v: beliefs[v] for v in free}
+
+
+def check_possible(
+    factors: Sequence[Factor], evidence: Mapping[Variable, int], routine: str
+) -> None:
+    """Raise :func:`~pgm.inference.common.zero_probability` if P(e) = 0 (exactly, by elimination).
+
+    Only a model with zeros can give evidence probability zero, so a positive model costs nothing.
+    The approximate routines call this first so that all four agree on such evidence; where the
+    model is too wide for exact elimination the check is skipped, and each routine's own guard
+    (an all-zero message, conditional or update) still refuses what it meets.
+    """
+    if not has_zeros(factors):
+        return
+    try:
+        log_z = log_partition_function(factors, evidence)
+    except ValueError:  # too wide for exact inference: the routine's own guard remains
+        return
+    if log_z == -math.inf:
+        raise zero_probability(routine, evidence)

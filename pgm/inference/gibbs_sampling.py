@@ -68,7 +68,8 @@ import numpy as np
 from pgm.factor import Factor, Variable
 from pgm.gibbs import GibbsDistribution
 from pgm.grid import GridMRF
-from pgm.inference.common import check_evidence
+from pgm.inference.common import check_evidence, has_zeros
+from pgm.inference.elimination import check_possible
 
 Callback = Callable[[int, np.ndarray], None]
 
@@ -179,18 +180,17 @@ class _GridKernel:
         if k == 2:
             # e(1) - e(0) = A + sum_n B_n x_n, affine in the neighbours' states.
             a = self.unary[..., 1] - self.unary[..., 0]
-            self.slopes = []
+            slopes = []
             for p in self.pairs:
                 a = a + (p[..., 0, 1] - p[..., 0, 0])
-                self.slopes.append((p[..., 1, 1] - p[..., 1, 0]) - (p[..., 0, 1] - p[..., 0, 0]))
-            self.offset = a
+                slopes.append((p[..., 1, 1] - p[..., 1, 0]) - (p[..., 0, 1] - p[..., 0, 0]))
             # The four sub-lattices (row parity a, column parity b); colour (a + b) % 2.
             self.sublattices = [
                 (
                     i,
                     j,
                     np.ascontiguousarray(a[i::2, j::2], dtype=np.float32),
-                    [np.ascontiguousarray(m[i::2, j::2], dtype=np.float32) for m in self.slopes],
+                    [np.ascontiguousarray(m[i::2, j::2], dtype=np.float32) for m in slopes],
                 )
                 for i in (0, 1)
                 for j in (0, 1)
@@ -238,24 +238,15 @@ class _GridKernel:
         return e
 
     def half_step(self, xp: np.ndarray, update: np.ndarray, rng: np.random.Generator) -> None:
-        """Resample, in place, every site of padded ``xp`` where ``update`` ([rows, cols]) is true."""
+        """Resample, in place, every site of padded ``xp`` where ``update`` ([rows, cols]) is true
+        (K > 2; binary grids take :meth:`binary_sublattice_step`)."""
         centre = xp[:, 1:-1, 1:-1]
-        n = xp.shape[0]
-        u = rng.random((n, *self.shape))
-        if self.k == 2:
-            left, right, up, down = self.neighbours(xp)
-            b = self.slopes
-            z = self.offset + b[0] * left + b[1] * right + b[2] * up + b[3] * down
-            with np.errstate(over="ignore"):
-                np.exp(z, out=z)  # P(x = 1) = 1 / (1 + exp(e(1) - e(0)))
-            z += 1.0
-            new = u * z < 1.0
-        else:
-            e = self.energies(xp)
-            p = np.exp(-(e - e.min(axis=-1, keepdims=True)))
-            cdf = np.cumsum(p, axis=-1)
-            new = (cdf < (u * cdf[..., -1])[..., None]).sum(axis=-1)
-            np.minimum(new, self.k - 1, out=new)
+        u = rng.random((xp.shape[0], *self.shape))
+        e = self.energies(xp)
+        p = np.exp(-(e - e.min(axis=-1, keepdims=True)))
+        cdf = np.cumsum(p, axis=-1)
+        new = (cdf < (u * cdf[..., -1])[..., None]).sum(axis=-1)
+        np.minimum(new, self.k - 1, out=new)
         np.copyto(centre, new, where=update, casting="unsafe")
 
     def sweep(
@@ -370,7 +361,9 @@ class _GenericKernel:
         self, factors: Sequence[Factor], variables: tuple[Variable, ...], card: Sequence[int]
     ) -> None:
         col = {v: j for j, v in enumerate(variables)}
+        self.variables = variables
         self.card = tuple(card)
+        self.has_zeros = has_zeros(factors)
         self.tables: list[list[tuple[np.ndarray, tuple[int, ...]]]] = [[] for _ in variables]
         for f in factors:
             log_t = f.log_values()
@@ -386,6 +379,12 @@ class _GenericKernel:
             logits = np.zeros((n, k))
             for t, others in self.tables[j]:
                 logits += t[tuple(x[:, o] for o in others)] if others else t
+            if self.has_zeros and np.isneginf(logits.max(axis=1)).any():
+                raise ValueError(
+                    f"Gibbs sampling: no value of {self.variables[j]!r} has positive probability "
+                    "given the rest of the chain's state, so the chain is in a state of "
+                    "probability zero; start it from one of positive probability (init)"
+                )
             u = rng.random(n)
             if k == 2:
                 with np.errstate(over="ignore"):
@@ -400,6 +399,17 @@ class _GenericKernel:
 def _check_count(value: object, name: str, minimum: int) -> None:
     if not isinstance(value, int | np.integer) or isinstance(value, bool) or value < minimum:
         raise ValueError(f"{name} must be an integer >= {minimum}; got {value!r}")
+
+
+def _check_seed(seed: object) -> int | np.random.Generator | None:
+    """A seed for ``np.random.default_rng``: None, a non-negative integer or a Generator."""
+    if seed is None or isinstance(seed, np.random.Generator):
+        return seed
+    if isinstance(seed, int | np.integer) and not isinstance(seed, bool) and seed >= 0:
+        return int(seed)
+    raise ValueError(
+        f"seed must be a non-negative integer, a numpy Generator or None; got {seed!r}"
+    )
 
 
 def _as_model(model: GibbsDistribution | Iterable[Factor]) -> GibbsDistribution:
@@ -427,6 +437,13 @@ def _initial_state(
         for v, value in init.items():
             if v not in col:
                 raise ValueError(f"init names {v!r}, which is not a variable of the model")
+            k = int(card[col[v]])
+            if not isinstance(value, int | np.integer) or isinstance(value, bool):
+                raise ValueError(
+                    f"init value {value!r} of {v!r} is not an integer state 0..{k - 1}"
+                )
+            if not 0 <= value < k:
+                raise ValueError(f"init value {value!r} of {v!r} is outside its range 0..{k - 1}")
             x[:, col[v]] = value
     else:
         a = np.asarray(init)
@@ -439,9 +456,9 @@ def _initial_state(
                 f"init must have shape [{n_vars}] or [{n_chains}, {n_vars}] "
                 f"(or a grid [rows, cols] / [n_chains, rows, cols]); got {np.shape(init)}"
             )
+        if (a < 0).any() or (a >= card).any():  # checked before the cast to a small dtype
+            raise ValueError("init has a value outside its variable's range 0..K-1")
         x[...] = a
-    if (x < 0).any() or (x >= card).any():
-        raise ValueError("init has a value outside its variable's range 0..K-1")
     return x
 
 
@@ -510,7 +527,9 @@ def gibbs_sampling(
     card_map = model.cardinalities()
     card = np.array([card_map[v] for v in variables], dtype=np.int64)
     evidence = check_evidence(evidence, card_map)
-    rng = np.random.default_rng(seed)
+    if not use_grid:  # a GridMRF is positive: its evidence always has positive probability
+        check_possible(model.factors, evidence, "Gibbs sampling")
+    rng = np.random.default_rng(_check_seed(seed))
     k_max = int(card.max())
     dtype = np.int8 if k_max <= 127 else np.int16 if k_max <= 32767 else np.int32
     x = _initial_state(init, variables, card, n_chains, rng, dtype)

@@ -23,7 +23,13 @@ and because sites of one checkerboard colour share no factor, all of them are up
 (exactly the same as updating them one by one): two vectorised half-steps per sweep.
 
 Evidence clamps variables: q_i is the point mass on the observed value, and the ELBO is then a lower
-bound on log sum_{x_rest} prod_c phi_c(x_rest, e).
+bound on log sum_{x_rest} prod_c phi_c(x_rest, e). Evidence of probability zero is a ValueError, as in
+every inference routine.
+
+Zeros (``allow_zero`` tables) have log phi = -inf: E_q[log phi_c] is -inf where q gives such an entry
+positive mass and takes no value from the entries q gives none (0 log 0 = 0), so no NaN arises. A
+variable every one of whose states meets a zero under the current q has no update; that is a
+ValueError naming it (mean field cannot follow hard constraints from such a start).
 
 On a model with only unary factors mean field is exact; on Example 2.1 (a loop) it is a bound:
 
@@ -49,7 +55,8 @@ from pgm.factor import Factor, Variable, cardinalities
 from pgm.gibbs import GibbsDistribution
 from pgm.grid import GridMRF
 from pgm.inference.common import check_evidence, factors_of
-from pgm.inference.gibbs_sampling import _grid_kernel
+from pgm.inference.elimination import check_possible
+from pgm.inference.gibbs_sampling import _check_seed, _grid_kernel
 
 
 @dataclass(frozen=True)
@@ -99,11 +106,12 @@ def _softmax(logits: np.ndarray) -> np.ndarray:
 
 
 def _check_args(max_iters: object, tol: object, damping: object, method: str) -> None:
+    number = int | float | np.floating | np.integer
     if not isinstance(max_iters, int | np.integer) or isinstance(max_iters, bool) or max_iters < 1:
         raise ValueError(f"max_iters must be a positive integer; got {max_iters!r}")
-    if not (isinstance(tol, int | float) and tol >= 0):
+    if not (isinstance(tol, number) and tol >= 0):
         raise ValueError(f"tol must be a non-negative number; got {tol!r}")
-    if not (isinstance(damping, int | float) and 0.0 <= damping < 1.0):
+    if not (isinstance(damping, number) and 0.0 <= damping < 1.0):
         raise ValueError(f"damping must be in [0, 1); got {damping!r}")
     if method not in ("auto", "generic", "grid"):
         raise ValueError(f"method must be 'auto', 'generic' or 'grid'; got {method!r}")
@@ -141,6 +149,7 @@ def mean_field(
         (one variable at a time, in variable order) or ``"grid"``.
     """
     _check_args(max_iters, tol, damping, method)
+    seed = _check_seed(seed)
     is_grid = isinstance(factors_or_model, GridMRF)
     if method == "grid" and not is_grid:
         raise ValueError("method='grid' needs a GridMRF model")
@@ -166,15 +175,20 @@ def _mean_field_generic(
     factors = factors_of(model, "mean field")
     card = cardinalities(factors)
     evidence = check_evidence(evidence, card)
+    check_possible(factors, evidence, "mean field")
     rng = None if seed is None else np.random.default_rng(seed)
     log_const = 0.0
-    tables: list[tuple[tuple[Variable, ...], np.ndarray]] = []
+    # (variables, log phi with -inf as 0, where phi = 0 or None when phi > 0 everywhere)
+    tables: list[tuple[tuple[Variable, ...], np.ndarray, np.ndarray | None]] = []
     for f in factors:
         r = f.reduce(evidence) if evidence else f
         if r.variables:
-            tables.append((r.variables, r.log_values()))
+            zero = r.values == 0
+            log_t = np.where(zero, 0.0, np.log(np.where(zero, 1.0, r.values)))
+            tables.append((r.variables, log_t, zero.astype(np.float64) if zero.any() else None))
         else:
-            log_const += float(np.sum(r.log_values()))
+            with np.errstate(divide="ignore"):
+                log_const += float(np.log(r.values.item()))
     q: dict[Variable, np.ndarray] = {}
     for v, k in card.items():
         if v in evidence:
@@ -183,20 +197,25 @@ def _mean_field_generic(
         else:
             q[v] = _initial(k, rng)
     touching: dict[Variable, list[int]] = {v: [] for v in card}
-    for a, (vs, _) in enumerate(tables):
+    for a, (vs, _, _) in enumerate(tables):
         for v in vs:
             touching[v].append(a)
     free = [v for v in card if v not in evidence]
 
     def expected_log(a: int, keep: Variable | None) -> np.ndarray:
-        """E_q[log phi_a] over every variable of a except ``keep`` (a vector over keep's states)."""
-        vs, log_t = tables[a]
-        operands: list = [log_t, list(range(len(vs)))]
+        """E_q[log phi_a] over every variable of a except ``keep`` (a vector over keep's states);
+        -inf where q gives an entry with phi_a = 0 positive mass."""
+        vs, log_t, zero = tables[a]
+        others: list = []
         for j, u in enumerate(vs):
             if u != keep:
-                operands += [q[u], [j]]
+                others += [q[u], [j]]
         out = [vs.index(keep)] if keep is not None else []
-        return np.einsum(*operands, out)
+        expected = np.einsum(log_t, list(range(len(vs))), *others, out)
+        if zero is None:
+            return expected
+        mass = np.einsum(zero, list(range(len(vs))), *others, out)
+        return np.where(mass > 0, -np.inf, expected)
 
     converged = False
     iterations = 0
@@ -206,6 +225,13 @@ def _mean_field_generic(
             logits = np.zeros(card[v])
             for a in touching[v]:
                 logits += expected_log(a, v)
+            if not np.isfinite(logits).any():
+                raise ValueError(
+                    f"mean field: every state of {v!r} meets a zero of the model under the "
+                    "current q (E_q[log phi] = -inf), so q_i has no update; mean field cannot "
+                    "follow these hard constraints from this start (try another seed, or "
+                    "belief_propagation / gibbs_sampling)"
+                )
             new = _softmax(logits)
             if damping:
                 new = (1.0 - damping) * new + damping * q[v]
