@@ -51,7 +51,8 @@ Gymnasium's ``AutoresetMode.SAME_STEP``: environments that finished are reset in
 Gymnasium: ``final_obs``) the batched observation before the reset, of which the finished rows are
 the last of their episodes (None when no env finished). ``info`` describes the step just taken
 (before any reset): ``reward_terms`` (the scheme's named terms, ``{name: [E, N]}``: R^c, R^p, R^d
-for the simple scheme, the energies ψ for the Gibbs scheme), ``collisions`` [E, N] bool (plus
+for the simple scheme, the energies ψ for the Gibbs scheme), ``accelerations`` [E, N, 2] (the
+accelerations applied: clipped, or looked up from the discrete indices), ``collisions`` [E, N] bool (plus
 ``robot_collisions`` and ``obstacle_collisions``), ``positions``, ``velocities`` [E, N, 2],
 ``target_position``, ``target_velocity`` [E, 2], ``neighbours`` [E, N, N] bool (N_i, the metric
 neighbourhood of §5.2.1, never truncated), ``step`` [E] (steps done in the episode).
@@ -431,6 +432,7 @@ class FlockingEnv:
         self._prev_dist = next_dist
         info: dict[str, Any] = {
             "reward_terms": terms,
+            "accelerations": acc,
             "collisions": collided,
             "robot_collisions": contacts.robot,
             "obstacle_collisions": contacts.obstacle,

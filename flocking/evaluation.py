@@ -193,8 +193,9 @@ def rollout(
 
     Episodes last ``steps`` (default ``config.episode_length``, 500). ``seed`` seeds the
     environments and the actor's sampling, so equal seeds give every method the same starting
-    states. ``on_step(t, env, obs, actions, info)``, if given, is called after every step (the
-    recorder of `flocking.render` uses it).
+    states. ``on_step(t, env, obs, actions, rewards, info)``, if given, is called after the reset
+    (t = 0, with ``actions`` and ``rewards`` None and the reset's info) and after every step t
+    (the recorder of `flocking.render` uses it).
     """
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
         raise ValueError(f"episodes must be an int >= 1, got {episodes!r}")
@@ -211,7 +212,9 @@ def rollout(
         actions=actor.actions,
         observations=actor.observations,
     )
-    obs, _ = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed)
+    if on_step is not None:
+        on_step(0, env, obs, None, None, info)
     rng_state = torch.get_rng_state()
     torch.manual_seed(seed)  # the actor's sampling, reproducible and apart from training
     try:
@@ -227,7 +230,7 @@ def rollout(
             positions.append(info["positions"].clone())
             targets.append(info["target_position"].clone())
             if on_step is not None:
-                on_step(t + 1, env, obs, actions, info)
+                on_step(t + 1, env, obs, actions, rewards, info)
     finally:
         torch.set_rng_state(rng_state)
     order = flocking_order(torch.stack(velocities, 1), torch.stack(neighbours, 1))

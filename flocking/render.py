@@ -43,7 +43,13 @@ from flocking.energies import GibbsCoefficients, position_alignment
 if TYPE_CHECKING:
     from flocking.config import FlockingConfig
 
-__all__ = ["EpisodeRecorder", "energy_curve_recording", "record_rollout", "start_recording"]
+__all__ = [
+    "EpisodeRecorder",
+    "energy_curve_recording",
+    "record_episode",
+    "record_rollout",
+    "start_recording",
+]
 
 ROBOT_COLOUR = (40, 90, 200)
 COLLIDED_COLOUR = (220, 40, 40)
@@ -318,50 +324,55 @@ class EpisodeRecorder:
         self.close()
 
 
-def record_rollout(
+def record_episode(
     path: str | Path,
-    controller: object,
+    actor: object,
     config: FlockingConfig | None = None,
     *,
     steps: int = 200,
-    seed: int = 0,
+    seed: int | None = None,
     env_index: int = 0,
 ) -> Path:
-    """Record one environment of a ``FlockingEnv`` run under ``controller`` (Figure 6.2's view).
+    """Record one environment of an evaluation episode of ``actor`` (Figure 6.2's view).
 
-    ``controller`` is a ``flocking.controllers.Controller`` (state -> accelerations); the simple
-    scheme's environment is used, so the LIDAR drawn sees robots and obstacles, as in Figure 6.2.
-    Defaults: the figure's 30 robots and 50 obstacles. Metrics per step: ``success_rate`` (robots not
-    yet collided), ``flocking_order`` (Definition 6.2 at that step) and ``mean_reward``.
+    ``actor`` is a ``flocking.evaluation`` actor (a classical controller in ``ControllerActor``, a
+    learned policy in ``PolicyActor``); the episode is the one ``flocking.evaluation.rollout`` runs
+    with the same ``seed`` (default ``EVALUATION_SEED``). Defaults: the figure's 30 robots and 50
+    obstacles. Metrics per step: ``success_rate`` (robots not yet collided), ``flocking_order``
+    (Definition 6.2 at that step) and ``mean_reward``.
     """
-    from dataclasses import replace
-
     from flocking.config import FlockingConfig
-    from flocking.env import FlockingEnv
+    from flocking.evaluation import EVALUATION_SEED, rollout
     from flocking.metrics import flocking_order
 
     config = FlockingConfig(n_agents=30, n_obstacles=50) if config is None else config
+    seed = EVALUATION_SEED if seed is None else seed
     if not isinstance(steps, int) or steps < 1:
         raise ValueError(f"steps must be an int >= 1, got {steps!r}")
-    # one step longer than recorded, so no autoreset happens inside the recording
-    env = FlockingEnv(replace(config, episode_length=steps + 1), env_index + 1, "simple", seed=seed)
-    obs, _ = env.reset()
-    w, e = env.world, env_index
+    e = env_index
     collided = torch.zeros(config.n_agents, dtype=torch.bool)
     with EpisodeRecorder(path, config) as rec:
-        rec.log_obstacles(w.obstacles[e])
-        rec.log_step(0, w.positions[e], w.target_pos[e], lidar=obs[e, :, 6:])
-        for t in range(1, steps + 1):
-            actions = controller(w.positions, w.velocities, w.obstacles, w.target_pos, w.target_vel)
-            obs, rewards, _, _, info = env.step(actions)
-            collided |= info["collisions"][e].cpu()
+
+        def lidar_of(obs: object) -> torch.Tensor:
+            return obs["lidar"][e] if isinstance(obs, dict) else obs[e, :, 6:]  # type: ignore[index]
+
+        def on_step(
+            t: int, env: object, obs: object, actions: object, rewards: torch.Tensor, info: dict
+        ) -> None:
+            if t == 0:
+                rec.log_obstacles(env.world.obstacles[e])  # type: ignore[attr-defined]
+                rec.log_step(
+                    0, info["positions"][e], info["target_position"][e], lidar=lidar_of(obs)
+                )
+                return
+            collided.logical_or_(info["collisions"][e].cpu())
             order = flocking_order(info["velocities"][e : e + 1], info["neighbours"][e : e + 1])
             rec.log_step(
                 t,
-                w.positions[e],
-                w.target_pos[e],
-                actions=actions[e].clamp(-config.action_bound, config.action_bound),
-                lidar=obs[e, :, 6:],
+                info["positions"][e],
+                info["target_position"][e],
+                actions=info["accelerations"][e],
+                lidar=lidar_of(obs),
                 collided=collided,
                 metrics={
                     "success_rate": 1.0 - collided.float().mean().item(),
@@ -369,7 +380,35 @@ def record_rollout(
                     "mean_reward": float(rewards[e].mean()),
                 },
             )
+
+        rollout(actor, config, env_index + 1, steps=steps, seed=seed, on_step=on_step)  # type: ignore[arg-type]
     return Path(path)
+
+
+def record_rollout(
+    path: str | Path,
+    controller: object,
+    config: FlockingConfig | None = None,
+    *,
+    steps: int = 200,
+    seed: int | None = None,
+    env_index: int = 0,
+) -> Path:
+    """`record_episode` of a classical ``flocking.controllers.Controller`` (state -> accelerations).
+
+    The simple scheme's environment is used, so the LIDAR drawn sees robots and obstacles, as in
+    Figure 6.2.
+    """
+    from flocking.evaluation import ControllerActor
+
+    return record_episode(
+        path,
+        ControllerActor(controller),
+        config,
+        steps=steps,
+        seed=seed,
+        env_index=env_index,  # type: ignore[arg-type]
+    )
 
 
 def main() -> None:

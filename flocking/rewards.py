@@ -39,6 +39,7 @@ are the energies ψ_t, ψ_k, ψ_c, ψ_o, ψ_b (unary) and ψ_d, ψ_v (pairwise, 
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
@@ -194,6 +195,11 @@ class GibbsReward(RewardScheme):
     Args:
         config: the scenario (LIDAR range, ray start and directions are passed on).
         coefficients: the energies' coefficients; default ``GibbsCoefficients()``.
+        contact_energy: ours, not the report's: a unary energy ``ψ_x = contact_energy · 1[contact]``
+            (term ``"psi_x"``) for a robot touching a robot or an obstacle this step
+            (``RewardInputs.collided``, Definition 6.1's collisions). The report's energies price a
+            contact only through the Morse walls, averaged over the neighbourhood; this names the
+            event the success rate counts. Default 0: the report's scheme, without the term.
     """
 
     name = "gibbs"
@@ -202,9 +208,15 @@ class GibbsReward(RewardScheme):
     observations = "neighbourhood"
 
     def __init__(
-        self, config: FlockingConfig, coefficients: GibbsCoefficients | None = None
+        self,
+        config: FlockingConfig,
+        coefficients: GibbsCoefficients | None = None,
+        contact_energy: float = 0.0,
     ) -> None:
         super().__init__(config)
+        if not (isinstance(contact_energy, int | float) and 0 <= contact_energy < math.inf):
+            raise ValueError(f"contact_energy must be finite and >= 0, got {contact_energy!r}")
+        self.contact_energy = float(contact_energy)
         if coefficients is not None and not isinstance(coefficients, GibbsCoefficients):
             raise TypeError(
                 f"coefficients must be a GibbsCoefficients, got {type(coefficients).__name__}"
@@ -217,7 +229,7 @@ class GibbsReward(RewardScheme):
 
     def terms(self, inputs: RewardInputs) -> dict[str, Tensor]:
         cfg = self.config
-        return local_energy_terms(
+        terms = local_energy_terms(
             inputs.positions,
             inputs.velocities,
             inputs.target_position,
@@ -232,6 +244,9 @@ class GibbsReward(RewardScheme):
             ),
             ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
         )
+        if self.contact_energy:
+            terms["psi_x"] = self.contact_energy * inputs.collided.to(inputs.positions.dtype)
+        return terms
 
     def combine(self, terms: dict[str, Tensor]) -> Tensor:
         """r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_j ψ_p(o_i, o_j)) (§5.2.4)."""

@@ -54,8 +54,8 @@ def test_every_method_meets_the_same_episodes():
     cfg = FlockingConfig(n_agents=3, n_obstacles=2)
     seen = []
 
-    def record(t, env, obs, actions, info):
-        if t == 1:
+    def record(t, env, obs, actions, rewards, info):
+        if t == 0:
             seen.append(env.world.obstacles.clone())
 
     rollout(ControllerActor(Still()), cfg, 2, steps=3, on_step=record)

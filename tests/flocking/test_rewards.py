@@ -182,3 +182,21 @@ def test_a_scheme_must_return_terms():
     env.reset()
     with pytest.raises(ValueError, match="returned no terms"):
         env.step(torch.zeros(1, 2, 2))
+
+
+def test_contact_energy_prices_exactly_the_colliding_robots():
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    p = torch.tensor([[[0.0, 0.0], [0.1, 0.0], [3.0, 3.0]]])
+    d = torch.cdist(p, p)
+    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
+    z = torch.zeros_like(p)
+    hit = torch.tensor([[True, True, False]])
+    inp = RewardInputs(
+        p, z, torch.zeros(1, 2), torch.zeros(1, 2), z, torch.full((1, 3, 12), 0.2), d, nb, hit
+    )
+    plain, t0 = GibbsReward(cfg)(inp)
+    priced, t1 = GibbsReward(cfg, contact_energy=2.0)(inp)
+    assert "psi_x" not in t0 and torch.equal(t1["psi_x"], torch.tensor([[2.0, 2.0, 0.0]]))
+    assert torch.allclose(priced, plain * torch.exp(-t1["psi_x"]))
+    with pytest.raises(ValueError, match="contact_energy"):
+        GibbsReward(cfg, contact_energy=-1.0)
