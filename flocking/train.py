@@ -1,0 +1,628 @@
+"""Train a flocking policy with PPO: ``python -m flocking.train --scheme simple|gibbs ...``.
+
+One run = one method (reward scheme, policy, critic), one training configuration (robots,
+obstacles) and one seed. It writes ``runs/<name>/``::
+
+    run.json          the run's full configuration (TrainConfig, FlockingConfig, PPOConfig, policy)
+    checkpoint.pt     the latest checkpoint: policy, optimiser, counters, RNG state, metrics so far
+    policy.pt         the final policy alone (state_dict + its config), what evaluation loads
+    metrics.csv       one row per PPO iteration: steps, time, return, success rate, flocking order,
+                      tracking distance of the episodes finished in it, losses, reward terms
+    training.rrd      the learning curves (Figure 6.1), a Rerun recording
+
+and prints a progress line per iteration (iteration, agent-steps, agent-steps/s, metrics, time
+left). Every episode starts from a seeded reset, seed ``train_seed(seed, k)`` for the k-th round of
+episodes, always below ``flocking.evaluation.EVALUATION_SEED``, so no evaluation episode is seen in
+training. Checkpoints are written at episode boundaries (``checkpoint_every`` rounds), so a killed
+run resumes from its last checkpoint (run the same command again) and ends with the same numbers
+as an uninterrupted run. A checkpoint of another configuration is refused, naming the fields that
+differ. A NaN or infinite loss stops the run with a message; the last good checkpoint stays.
+
+The metrics per episode are those of the tables (``flocking.evaluation``): success rate (Def. 6.1),
+flocking order (Def. 6.2, neighbourhoods of radius ``interaction_range``) and the tracking distance
+(mean distance to the target over the second half of the episode), here of the training episodes
+(sampled actions). Each reward term's per-robot episode sum is logged too (mean over robots), to
+see which term drives learning.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import dataclasses
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor
+
+from flocking.config import FlockingConfig
+from flocking.energies import GibbsCoefficients
+from flocking.env import FlockingEnv
+from flocking.evaluation import EVALUATION_SEED
+from flocking.metrics import flocking_order
+from flocking.policies import AttentionPolicy, MLPPolicy, policy_from_config
+from flocking.rewards import GibbsReward, RewardScheme, SimpleReward
+from rl.ppo import PPO, NonFiniteLossError, PPOConfig
+
+__all__ = [
+    "EpisodeMetricsEnv",
+    "TrainConfig",
+    "load_policy",
+    "main",
+    "train",
+    "train_seed",
+]
+
+ROUND_SEEDS = 10_000  # rounds of episodes per training seed before seeds would collide
+
+
+def train_seed(seed: int, round_index: int) -> int:
+    """Seed of the k-th round of training episodes: ``seed · 10000 + k`` (< EVALUATION_SEED)."""
+    if not 0 <= round_index < ROUND_SEEDS:
+        raise ValueError(f"round {round_index} outside [0, {ROUND_SEEDS}): too many episodes")
+    s = seed * ROUND_SEEDS + round_index
+    if s >= EVALUATION_SEED:
+        raise ValueError(
+            f"training seed {seed} would reach the evaluation seeds ({EVALUATION_SEED}); "
+            f"use a seed below {EVALUATION_SEED // ROUND_SEEDS}"
+        )
+    return s
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything that defines a training run (the CLI's arguments)."""
+
+    scheme: str = "gibbs"  # reward scheme: "simple" (§5.1.1) or "gibbs" (§5.2.4)
+    policy: str = "attention"  # "mlp" (§5.1.2) or "attention" (§5.2.5)
+    agents: int = 10
+    obstacles: int = 20
+    seed: int = 0
+    n_envs: int = 32
+    agent_steps: int = 20_000_000  # training budget, counted per robot
+    critic: str = "local"  # "local" (DTDE) or "central" (CTDE, Chapter 7)
+    shared: bool = True  # one network for every robot (False: per-robot parameters)
+    coefficients: str = "tuned"  # Gibbs energies: "report" (GibbsCoefficients()) or "tuned"
+    simple_constants: str = "report"  # simple scheme: "report" (§6.1) or "tuned"
+    hidden: tuple[int, ...] = (64, 64)
+    embed_dim: int = 64
+    episode_length: int = 500  # T (report §6.1); shorter only for tests
+    checkpoint_every: int = 2  # rounds of episodes between checkpoints
+    ppo: dict[str, Any] = field(default_factory=dict)  # PPOConfig overrides
+
+    def __post_init__(self) -> None:
+        choices = {
+            "scheme": ("simple", "gibbs"),
+            "policy": ("mlp", "attention"),
+            "critic": ("local", "central"),
+            "coefficients": ("report", "tuned"),
+            "simple_constants": ("report", "tuned"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                raise ValueError(f"{name} must be one of {allowed}, got {getattr(self, name)!r}")
+        for name in (
+            "agents",
+            "n_envs",
+            "agent_steps",
+            "checkpoint_every",
+            "embed_dim",
+            "episode_length",
+        ):
+            v = getattr(self, name)
+            if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+                raise ValueError(f"{name} must be an int >= 1, got {v!r}")
+        if not isinstance(self.obstacles, int) or self.obstacles < 0:
+            raise ValueError(f"obstacles must be an int >= 0, got {self.obstacles!r}")
+        train_seed(self.seed, 0)  # refuses seeds that reach the evaluation seeds
+        unknown = set(self.ppo) - {f.name for f in dataclasses.fields(PPOConfig)}
+        if unknown:
+            raise ValueError(f"unknown PPO settings {sorted(unknown)}")
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def actions(self) -> str:
+        return "discrete" if self.policy == "attention" else "continuous"
+
+    @property
+    def observations(self) -> str:
+        return "neighbourhood" if self.policy == "attention" else "vector"
+
+    def flocking_config(self) -> FlockingConfig:
+        cfg = FlockingConfig(
+            n_agents=self.agents, n_obstacles=self.obstacles, episode_length=self.episode_length
+        )
+        if self.scheme == "simple" and self.simple_constants == "tuned":
+            cfg = dataclasses.replace(cfg, **TUNED_SIMPLE)
+        return cfg
+
+    def gibbs_coefficients(self) -> GibbsCoefficients | None:
+        if self.scheme != "gibbs":
+            return None
+        return GibbsCoefficients() if self.coefficients == "report" else TUNED_GIBBS
+
+    def ppo_config(self) -> PPOConfig:
+        defaults = dict(DEFAULT_PPO)
+        defaults.update(self.ppo)
+        return PPOConfig(**defaults)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        d["hidden"] = list(self.hidden)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
+        d = dict(d)
+        d["hidden"] = tuple(d.get("hidden", (64, 64)))
+        return cls(**d)
+
+
+# PPO settings for flocking (the report gives only α = 5e-4 and γ = 0.99, §6.1). n_steps divides
+# T = 500 so that iterations end at episode boundaries (checkpoints, seeded resets).
+DEFAULT_PPO: dict[str, Any] = dict(
+    n_steps=100,
+    gamma=0.99,
+    gae_lambda=0.95,
+    learning_rate=5e-4,
+    update_epochs=4,
+    n_minibatches=4,
+    ent_coef=0.01,
+    max_grad_norm=0.5,
+    normalize_rewards=True,
+)
+
+# Ours: the simple scheme with its defects fixed (see the learning issue's first try): d_r = 0.1 is
+# contact distance for two robots of radius 0.05, so R^d paid robots for touching; 0.35 keeps a gap.
+TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.5, delta_c=2.0)
+
+# Ours, the Gibbs energies tuned for learning (see GibbsCoefficients for each meaning); the report's
+# values are GibbsCoefficients() and train with --coefficients report. Why each change:
+# - d_r 0.6 -> 0.3, c_p1 0.03 -> 0.05, c_p2 1 -> 8: with the report's well (c_p2 d_r < ln 2) two
+#   touching robots cost less than two far apart; here contact (d = 0.1) costs 0.73 above the plateau
+#   and the well sits at 0.3 m, the spacing of a flock packed around its target.
+# - c_o1 0.05 -> 0.3, c_o2 10 -> 20: touching an obstacle costs 12, one gap of 0.05 m costs 0.9.
+# - contact energy 1 (GibbsReward(contact_energy=...)): every contact, the event Def. 6.1 counts.
+TUNED_GIBBS = GibbsCoefficients(d_r=0.3, c_p1=0.05, c_p2=8.0, c_o1=0.3, c_o2=20.0)
+TUNED_CONTACT_ENERGY = 1.0
+
+
+class EpisodeMetricsEnv:
+    """A `FlockingEnv` that also measures every finished episode (a `TorchVecEnv` for ``rl.ppo``).
+
+    Per environment it accumulates the robots' collisions, the flocking order of each step
+    (Definition 6.2's time average over the steps where some robot has a neighbour), the distance
+    to the target over the second half of the episode, and each reward term's per-robot sum.
+    ``pop_finished()`` returns the finished episodes' means since the last call.
+    """
+
+    def __init__(self, env: FlockingEnv) -> None:
+        self.env = env
+        self.n_envs = env.n_envs
+        self._finished: list[dict[str, float]] = []
+        self._zero()
+
+    def _zero(self, mask: Tensor | None = None) -> None:
+        env = self.env
+        E, N, dev = env.n_envs, env.n_agents, env.device
+        if mask is None:
+            self._collided = torch.zeros(E, N, dtype=torch.bool, device=dev)
+            self._order_sum = torch.zeros(E, device=dev)
+            self._order_steps = torch.zeros(E, device=dev)
+            self._track_sum = torch.zeros(E, device=dev)
+            self._track_steps = torch.zeros(E, device=dev)
+            self._terms: dict[str, Tensor] = {}
+            return
+        self._collided[mask] = False
+        for t in (self._order_sum, self._order_steps, self._track_sum, self._track_steps):
+            t[mask] = 0.0
+        for t in self._terms.values():
+            t[mask] = 0.0
+
+    def reset(self, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        out = self.env.reset(seed=seed, options=options)
+        self._zero()
+        return out
+
+    def step(self, actions: Tensor, **kwargs: Any) -> tuple[Any, Tensor, Tensor, Tensor, dict]:
+        obs, rew, term, trunc, info = self.env.step(actions, **kwargs)
+        self._collided |= info["collisions"]
+        order = flocking_order(info["velocities"], info["neighbours"])  # this step, NaN if none
+        ok = ~order.isnan()
+        self._order_sum += torch.where(ok, order, 0.0)
+        self._order_steps += ok.float()
+        late = info["step"] > self.env.config.episode_length // 2
+        d = torch.linalg.vector_norm(
+            info["positions"] - info["target_position"].unsqueeze(1), dim=-1
+        ).mean(-1)
+        self._track_sum += torch.where(late, d, 0.0)
+        self._track_steps += late.float()
+        for name, value in info["reward_terms"].items():
+            acc = self._terms.setdefault(name, torch.zeros_like(value))
+            acc += value
+        done = term | trunc
+        if bool(done.any()):
+            self._record(done)
+        return obs, rew, term, trunc, info
+
+    def _record(self, done: Tensor) -> None:
+        d = done
+        n = int(d.sum())
+        row = {
+            "episodes": float(n),
+            "success": float((~self._collided[d]).float().mean()),
+            "order": float(
+                (self._order_sum[d] / self._order_steps[d].clamp_min(1))[
+                    self._order_steps[d] > 0
+                ].mean()
+            )
+            if bool((self._order_steps[d] > 0).any())
+            else math.nan,
+            "tracking": float((self._track_sum[d] / self._track_steps[d].clamp_min(1)).mean()),
+        }
+        for name, acc in self._terms.items():
+            per_robot = acc[d]  # [n, N] episode sums
+            row[f"term_{name}"] = float(per_robot.mean())
+            row[f"term_{name}_std"] = float(per_robot.std()) if per_robot.numel() > 1 else 0.0
+        self._finished.append(row)
+        self._zero(d)
+
+    def pop_finished(self) -> dict[str, float]:
+        """Episode-weighted means of the episodes finished since the last call ({} if none)."""
+        rows, self._finished = self._finished, []
+        if not rows:
+            return {}
+        total = sum(r["episodes"] for r in rows)
+        out = {"episodes": total}
+        for key in rows[0]:
+            if key == "episodes":
+                continue
+            vals = [(r[key], r["episodes"]) for r in rows if not math.isnan(r.get(key, math.nan))]
+            w = sum(n for _, n in vals)
+            out[key] = sum(v * n for v, n in vals) / w if w else math.nan
+        return out
+
+
+def build_policy(cfg: TrainConfig, flock: FlockingConfig) -> torch.nn.Module:
+    common: dict[str, Any] = dict(critic=cfg.critic, shared=cfg.shared)
+    if not cfg.shared:
+        common["n_agents"] = cfg.agents
+    if cfg.policy == "mlp":
+        return MLPPolicy.for_config(flock, hidden=cfg.hidden, **common)
+    return AttentionPolicy.for_config(flock, embed_dim=cfg.embed_dim, hidden=cfg.hidden, **common)
+
+
+def make_reward(cfg: TrainConfig, flock: FlockingConfig) -> RewardScheme:
+    """The run's reward scheme: the simple one (its constants are in ``flock``) or Gibbs."""
+    if cfg.scheme == "simple":
+        return SimpleReward(flock)
+    contact = TUNED_CONTACT_ENERGY if cfg.coefficients == "tuned" else 0.0
+    return GibbsReward(flock, cfg.gibbs_coefficients(), contact_energy=contact)
+
+
+def make_env(
+    cfg: TrainConfig,
+    n_envs: int | None = None,
+    device: str = "cpu",
+    flock: FlockingConfig | None = None,
+    seed: int | None = None,
+) -> FlockingEnv:
+    """The run's environment (``flock`` overrides robots/obstacles, e.g. for evaluation)."""
+    flock = cfg.flocking_config() if flock is None else flock
+    return FlockingEnv(
+        flock,
+        n_envs or cfg.n_envs,
+        make_reward(cfg, flock),
+        device,
+        seed=train_seed(cfg.seed, 0) if seed is None else seed,
+        actions=cfg.actions,
+        observations=cfg.observations,
+    )
+
+
+def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any]:
+    flock = cfg.flocking_config()
+    coeffs = cfg.gibbs_coefficients()
+    return {
+        "train": cfg.to_dict(),
+        "flocking": json.loads(json.dumps(dataclasses.asdict(flock))),
+        "gibbs_coefficients": None if coeffs is None else dataclasses.asdict(coeffs),
+        "contact_energy": getattr(make_reward(cfg, flock), "contact_energy", None),
+        "ppo": dataclasses.asdict(cfg.ppo_config()),
+        "policy": policy.policy_config(),  # type: ignore[operator]
+    }
+
+
+def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+    if isinstance(a, dict) and isinstance(b, dict):
+        out = []
+        for k in sorted(set(a) | set(b)):
+            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.")
+        return out
+    return [] if a == b else [f"{prefix.rstrip('.')}: checkpoint {b!r}, now {a!r}"]
+
+
+def _save_atomic(obj: Any, path: Path) -> None:
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+CSV_HEAD = [
+    "iteration",
+    "agent_steps",
+    "wall_s",
+    "agent_steps_per_s",
+    "episodes",
+    "mean_return",
+    "success",
+    "order",
+    "tracking",
+    "policy_loss",
+    "value_loss",
+    "entropy",
+    "approx_kl",
+    "lr",
+]
+
+
+def _write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    keys = list(CSV_HEAD)
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys, restval="")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in keys})
+
+
+def write_learning_curves(path: Path, rows: list[dict[str, Any]], name: str) -> Path:
+    """Figure 6.1's learning curves (and success, order, tracking) as a Rerun recording."""
+    import numpy as np
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    from flocking.render import start_recording
+
+    series = ["mean_return", "success", "order", "tracking"]
+    blueprint = rrb.Blueprint(
+        rrb.Grid(*[rrb.TimeSeriesView(origin=f"/training/{s}", name=s) for s in series]),
+        rrb.TimePanel(state="collapsed"),
+    )
+    rec = start_recording(f"gibbs_marl_training_{name}", path, blueprint)
+    steps = np.array([int(r["agent_steps"]) for r in rows], dtype=np.int64)
+    for s in series:
+        vals = np.array([float(r.get(s, math.nan) or math.nan) for r in rows])
+        ok = ~np.isnan(vals)
+        if not ok.any():
+            continue
+        rec.log(f"training/{s}", rr.SeriesLines(names=s), static=True)
+        rec.send_columns(
+            f"training/{s}",
+            indexes=[rr.TimeColumn("agent_steps", sequence=steps[ok])],
+            columns=rr.Scalars.columns(scalars=vals[ok]),
+        )
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def train(
+    cfg: TrainConfig,
+    out_dir: str | Path,
+    *,
+    device: str = "cpu",
+    resume: bool = True,
+    log: Any = print,
+    stop_after: int | None = None,
+) -> dict[str, Any]:
+    """Train (or resume) the run ``cfg`` into ``out_dir``; returns the last metrics row.
+
+    ``stop_after`` ends the process's work after that many iterations *of this call* (tests use it
+    to simulate a killed run; the checkpoint then is the last one written).
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    flock = cfg.flocking_config()
+    torch.manual_seed(cfg.seed)
+    env = EpisodeMetricsEnv(make_env(cfg, device=device))
+    policy = build_policy(cfg, flock).to(device)
+    ppo_cfg = cfg.ppo_config()
+    T = flock.episode_length
+    if T % ppo_cfg.n_steps:
+        raise ValueError(f"n_steps = {ppo_cfg.n_steps} must divide the episode length T = {T}")
+    per_round = T // ppo_cfg.n_steps  # iterations per round of episodes
+    per_iter = ppo_cfg.n_steps * cfg.n_envs * cfg.agents
+    total = max(per_round, math.ceil(cfg.agent_steps / per_iter / per_round) * per_round)
+    ppo = PPO(env, policy, ppo_cfg, total_iterations=total, device=device)
+    description = _run_description(cfg, policy)
+    ckpt_path = out / "checkpoint.pt"
+    rows: list[dict[str, Any]] = []
+    wall = 0.0
+    if resume and ckpt_path.exists():
+        ckpt = torch.load(ckpt_path, weights_only=True)
+        diff = _differences(description, json.loads(ckpt["run"]))
+        if diff:
+            raise ValueError(
+                f"{ckpt_path} is from another configuration; differences: " + "; ".join(diff)
+            )
+        ppo.load_state_dict(ckpt["trainer"])
+        rows = json.loads(ckpt["rows"])
+        wall = float(ckpt["wall_s"])
+        log(f"resumed {out} at iteration {ppo.iteration}/{total}")
+    (out / "run.json").write_text(json.dumps(description, indent=2))
+    done_here = 0
+    while ppo.iteration < total:
+        if ppo.iteration % per_round == 0:
+            ppo.reset(seed=train_seed(cfg.seed, ppo.iteration // per_round))
+            env.pop_finished()
+        t0 = time.perf_counter()
+        try:
+            stats = ppo.train_iteration()
+        except NonFiniteLossError as exc:
+            log(
+                f"stopped at iteration {ppo.iteration}: {exc}. The last good checkpoint is "
+                f"{ckpt_path if ckpt_path.exists() else '(none yet)'}"
+            )
+            raise
+        dt = time.perf_counter() - t0
+        wall += dt
+        row: dict[str, Any] = {
+            "iteration": ppo.iteration,
+            "agent_steps": ppo.agent_steps,
+            "wall_s": round(wall, 3),
+            "agent_steps_per_s": round(per_iter / dt, 1),
+        }
+        ep = env.pop_finished()
+        row["episodes"] = ep.pop("episodes", 0)
+        row["mean_return"] = stats.get("episode_return", math.nan) if ep else math.nan
+        for k in ("success", "order", "tracking"):
+            row[k] = ep.pop(k, math.nan)
+        for k in ("policy_loss", "value_loss", "entropy", "approx_kl", "lr"):
+            row[k] = stats.get(k, math.nan)
+        row.update(ep)
+        rows.append(row)
+        left = (total - ppo.iteration) * wall / max(len(rows), 1)
+        log(
+            f"it {ppo.iteration:>5}/{total}  {ppo.agent_steps / 1e6:7.2f}M agent-steps  "
+            f"{per_iter / dt / 1e3:6.1f}k/s  return {row['mean_return']:8.2f}  "
+            f"success {row['success']:.2f}  order {row['order']:.2f}  "
+            f"tracking {row['tracking']:.2f} m  left {left / 60:5.1f} min"
+        )
+        boundary = ppo.iteration % (per_round * cfg.checkpoint_every) == 0
+        if boundary or ppo.iteration == total:
+            _save_atomic(
+                {
+                    "run": json.dumps(description),
+                    "trainer": ppo.state_dict(),
+                    "rows": json.dumps(rows),
+                    "wall_s": wall,
+                },
+                ckpt_path,
+            )
+            _write_csv(out / "metrics.csv", rows)
+        done_here += 1
+        if stop_after is not None and done_here >= stop_after:
+            return row
+    _save_atomic(
+        {"policy": policy.state_dict(), "config": json.dumps(description)}, out / "policy.pt"
+    )
+    _write_csv(out / "metrics.csv", rows)
+    write_learning_curves(out / "training.rrd", rows, out.name)
+    return rows[-1] if rows else {}
+
+
+def load_policy(run: str | Path, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
+    """The trained policy of ``runs/<name>`` (its ``policy.pt``) and the run's description."""
+    path = Path(run) / "policy.pt"
+    if not path.exists():
+        raise FileNotFoundError(f"{path} not found: the run has not finished (or is not a run)")
+    blob = torch.load(path, weights_only=True, map_location=device)
+    description = json.loads(blob["config"])
+    policy = policy_from_config(description["policy"]).to(device)
+    policy.load_state_dict(blob["policy"])
+    return policy.eval(), description
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m flocking.train", description=__doc__.splitlines()[0]
+    )
+    d = TrainConfig()
+    p.add_argument("--scheme", choices=("simple", "gibbs"), default=d.scheme)
+    p.add_argument("--policy", choices=("mlp", "attention"), default=d.policy)
+    p.add_argument("--agents", type=int, default=d.agents)
+    p.add_argument("--obstacles", type=int, default=d.obstacles)
+    p.add_argument("--seed", type=int, default=d.seed)
+    p.add_argument("--envs", type=int, default=d.n_envs)
+    p.add_argument("--agent-steps", type=float, default=d.agent_steps, help="budget, e.g. 2e7")
+    p.add_argument("--critic", choices=("local", "central"), default=d.critic)
+    p.add_argument("--independent", action="store_true", help="per-robot parameters")
+    p.add_argument("--coefficients", choices=("report", "tuned"), default=d.coefficients)
+    p.add_argument("--simple-constants", choices=("report", "tuned"), default=d.simple_constants)
+    p.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden))
+    p.add_argument("--embed-dim", type=int, default=d.embed_dim)
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument("--ppo", nargs="*", default=[], help="PPOConfig overrides, e.g. ent_coef=0.01")
+    p.add_argument("--name", default=None, help="run directory name (default: from the args)")
+    p.add_argument("--runs", default="runs", help="parent directory of the run")
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--threads", type=int, default=None, help="torch threads")
+    p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    return p
+
+
+def _parse_ppo(items: list[str]) -> dict[str, Any]:
+    types = {f.name: f.type for f in dataclasses.fields(PPOConfig)}
+    out: dict[str, Any] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        if key not in types or not value:
+            raise SystemExit(f"--ppo expects NAME=VALUE with NAME in {sorted(types)}, got {item!r}")
+        if value in ("True", "False"):
+            out[key] = value == "True"
+        elif value == "None":
+            out[key] = None
+        else:
+            out[key] = float(value) if any(c in value for c in ".e") else int(value)
+    return out
+
+
+def config_from_args(args: argparse.Namespace) -> TrainConfig:
+    return TrainConfig(
+        scheme=args.scheme,
+        policy=args.policy,
+        agents=args.agents,
+        obstacles=args.obstacles,
+        seed=args.seed,
+        n_envs=args.envs,
+        agent_steps=int(args.agent_steps),
+        critic=args.critic,
+        shared=not args.independent,
+        coefficients=args.coefficients,
+        simple_constants=args.simple_constants,
+        hidden=tuple(args.hidden),
+        embed_dim=args.embed_dim,
+        checkpoint_every=args.checkpoint_every,
+        ppo=_parse_ppo(args.ppo),
+    )
+
+
+def default_name(cfg: TrainConfig) -> str:
+    parts = [cfg.scheme, cfg.policy, f"{cfg.agents}x{cfg.obstacles}", f"s{cfg.seed}"]
+    if cfg.critic == "central":
+        parts.insert(2, "central")
+    return "_".join(parts)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    cfg = config_from_args(args)
+    out = Path(args.runs) / (args.name or default_name(cfg))
+    print(f"training {out}: {json.dumps(cfg.to_dict())}", flush=True)
+    try:
+        last = train(
+            cfg,
+            out,
+            device=args.device,
+            resume=not args.fresh,
+            log=lambda s: print(s, flush=True),
+        )
+    except NonFiniteLossError:
+        return 1
+    print(f"done: {out} ({json.dumps(last)})")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
