@@ -200,6 +200,11 @@ class GibbsReward(RewardScheme):
             (``RewardInputs.collided``, Definition 6.1's collisions). The report's energies price a
             contact only through the Morse walls, averaged over the neighbourhood; this names the
             event the success rate counts. Default 0: the report's scheme, without the term.
+        form: ``"exp"`` (the report's r_i = exp(−E_i)) or ``"log"`` (ours: log r_i = −E_i). The log
+            is a monotone map of each step's global reward, log r̂ = Σ_i log r_i = −Ê, so both share
+            §5.2.4's per-step maximiser; but exp(−E) lies in (0, 1], so a contact can cost at most one
+            step's reward, however high its energy, while −E keeps the energies' scale (a contact at
+            energy 12 costs 12).
     """
 
     name = "gibbs"
@@ -212,8 +217,12 @@ class GibbsReward(RewardScheme):
         config: FlockingConfig,
         coefficients: GibbsCoefficients | None = None,
         contact_energy: float = 0.0,
+        form: str = "exp",
     ) -> None:
         super().__init__(config)
+        if form not in ("exp", "log"):
+            raise ValueError(f"form must be 'exp' or 'log', got {form!r}")
+        self.form = form
         if not (isinstance(contact_energy, int | float) and 0 <= contact_energy < math.inf):
             raise ValueError(f"contact_energy must be finite and >= 0, got {contact_energy!r}")
         self.contact_energy = float(contact_energy)
@@ -249,8 +258,9 @@ class GibbsReward(RewardScheme):
         return terms
 
     def combine(self, terms: dict[str, Tensor]) -> Tensor:
-        """r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_j ψ_p(o_i, o_j)) (§5.2.4)."""
-        return torch.exp(-sum(terms.values()))
+        """r_i = exp(−ψ_u(o_i, a_i) − 1/|N_i| Σ_j ψ_p(o_i, o_j)) (§5.2.4), or its log."""
+        energy = sum(terms.values())
+        return -energy if self.form == "log" else torch.exp(-energy)
 
 
 def make_reward_scheme(

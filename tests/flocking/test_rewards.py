@@ -200,3 +200,31 @@ def test_contact_energy_prices_exactly_the_colliding_robots():
     assert torch.allclose(priced, plain * torch.exp(-t1["psi_x"]))
     with pytest.raises(ValueError, match="contact_energy"):
         GibbsReward(cfg, contact_energy=-1.0)
+
+
+def test_log_form_is_minus_the_energy_and_keeps_the_per_step_maximiser():
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    g = torch.Generator().manual_seed(1)
+    p = torch.rand(4, 3, 2, generator=g)
+    d = torch.cdist(p, p)
+    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
+    z = torch.zeros_like(p)
+    inp = RewardInputs(
+        p,
+        z,
+        torch.zeros(4, 2),
+        torch.zeros(4, 2),
+        z,
+        torch.full((4, 3, 12), 0.2),
+        d,
+        nb,
+        torch.zeros(4, 3, dtype=torch.bool),
+    )
+    r_exp, terms = GibbsReward(cfg)(inp)
+    r_log, _ = GibbsReward(cfg, form="log")(inp)
+    assert torch.allclose(r_log, -sum(terms.values()))
+    assert torch.allclose(r_log, torch.log(r_exp), atol=1e-6)
+    # the global reward prod_i r_i and sum_i log r_i rank the four states alike
+    assert torch.equal(r_exp.prod(-1).argsort(), r_log.sum(-1).argsort())
+    with pytest.raises(ValueError, match="form"):
+        GibbsReward(cfg, form="square")
