@@ -957,7 +957,10 @@ class PPO:
 
     # ---------------------------------------------------------------- checkpoints
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to continue training (tensors, numbers, dicts only)."""
+        """Everything needed to continue training (tensors, numbers, dicts only).
+
+        As with ``nn.Module.state_dict`` the tensors are the live ones: ``torch.save`` it (or
+        ``copy.deepcopy`` it) before training on."""
         state: dict[str, Any] = {
             "policy": self.policy.state_dict(),
             "optimizer": self.optimizer.state_dict(),
