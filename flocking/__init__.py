@@ -8,6 +8,7 @@ Batched torch tensors ``[n_envs, n_agents, ...]`` throughout, the same code on C
 - `FlockingEnv` (env.py): the batched environment; `FlockingParallelEnv` (pettingzoo_env.py) is
   a PettingZoo view of one of its environments.
 - `success_rate`, `flocking_order` (metrics.py): Definitions 6.1 and 6.2.
+- `MLPPolicy`, `AttentionPolicy` (policies.py): the actor-critics of §5.1.2 and §5.2.5 for PPO.
 - `flocking.energies` (Gibbs energies), `flocking.controllers` (Reynolds, Olfati-Saber) and
   `flocking.render` (Rerun recordings) are imported by name.
 """
@@ -15,6 +16,13 @@ Batched torch tensors ``[n_envs, n_agents, ...]`` throughout, the same code on C
 from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
 from flocking.env import FlockingEnv
 from flocking.metrics import flocking_order, success_rate
+from flocking.policies import (
+    AttentionPolicy,
+    MLPPolicy,
+    gibbs_obs_scale,
+    policy_from_config,
+    simple_obs_scale,
+)
 from flocking.rewards import GibbsReward, RewardInputs, RewardScheme, SimpleReward
 from flocking.sensors import lidar
 from flocking.world import World
@@ -31,15 +39,20 @@ def __getattr__(name: str):
 
 __all__ = [
     "REPORT_CONFIGURATIONS",
+    "AttentionPolicy",
     "FlockingConfig",
     "FlockingEnv",
     "FlockingParallelEnv",
     "GibbsReward",
+    "MLPPolicy",
     "RewardInputs",
     "RewardScheme",
     "SimpleReward",
     "World",
     "flocking_order",
+    "gibbs_obs_scale",
     "lidar",
+    "policy_from_config",
+    "simple_obs_scale",
     "success_rate",
 ]
