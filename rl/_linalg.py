@@ -17,23 +17,28 @@ DENSE_MAX = 2048  # solve densely up to this many states
 BLOCK_MAX = 1024  # largest block of the banded solver
 
 
-def policy_coo(mdp, policy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rows, columns and values of P_pi restricted to non-terminal states (entries > 0 only)."""
-    S, A, K = mdp.next_states.shape
-    w = policy[:, :, None] * mdp._probs_used  # [S, A, K]; zero on terminal rows already
+def policy_coo(
+    next_states: np.ndarray, used_probs: np.ndarray, terminal: np.ndarray, policy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows, columns and values of P_pi restricted to non-terminal states (entries > 0 only).
+
+    ``next_states``, ``used_probs`` [S, A, K] and ``terminal`` [S] are a TabularMDP's arrays.
+    """
+    S, A, K = next_states.shape
+    w = policy[:, :, None] * used_probs  # [S, A, K]; zero on terminal rows already
     rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))
-    keep = (w > 0) & ~mdp.terminal[mdp.next_states]
-    return rows[keep], mdp.next_states[keep], w[keep]
+    keep = (w > 0) & ~terminal[next_states]
+    return rows[keep], next_states[keep], w[keep]
 
 
-def reaches_terminal(mdp, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+def reaches_terminal(terminal: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
     """Boolean [S]: states from which some terminal state is reached with positive probability.
 
     ``rows, cols`` are the positive entries of the full P_pi (terminal columns included).
     Frontier propagation, one vectorised pass per step of graph distance.
     """
-    S = mdp.n_states
-    reach = mdp.terminal.copy()
+    S = terminal.shape[0]
+    reach = terminal.copy()
     while True:
         hit = np.bincount(rows, weights=reach[cols], minlength=S) > 0
         new = reach | hit

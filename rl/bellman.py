@@ -18,7 +18,8 @@ from typing import Any, Literal
 import numpy as np
 
 from rl import _linalg
-from rl.mdp import TabularMDP, check_policy
+from rl._checks import check_count, check_finite, check_positive
+from rl.mdp import ActionMajor, TabularMDP, check_policy
 
 __all__ = [
     "policy_evaluation",
@@ -34,21 +35,22 @@ def policy_reward(mdp: TabularMDP, policy: np.ndarray) -> np.ndarray:
     return (policy * mdp.expected_rewards).sum(axis=1)
 
 
-def _expected_next(mdp: TabularMDP, v: np.ndarray) -> np.ndarray:
-    """E[v(S') | s, a] = sum_s' T(s'|s,a) v(s') as [S, A] (zero on ignored rows)."""
-    if mdp._nbr_t is not None:
-        return np.einsum("aks,ks->as", mdp._probs_t, v[mdp._nbr_t]).T
-    return np.einsum("aks,aks->as", mdp._probs_t, v[mdp._succ_t]).T
+def expected_next(by_action: ActionMajor, v: np.ndarray) -> np.ndarray:
+    """E[v(S') | s, a] = sum_s' T(s'|s,a) v(s') as [A, S] (zero on ignored rows), from the
+    action-major arrays of an MDP (``mdp.by_action``)."""
+    if by_action.shared is not None:  # one gather serves every action (grid worlds)
+        return np.einsum("aks,ks->as", by_action.probs, v[by_action.shared])
+    return np.einsum("aks,aks->as", by_action.probs, v[by_action.successors])
 
 
-def _policy_weights(mdp: TabularMDP, pi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _policy_weights(by_action: ActionMajor, pi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """w[j, s] = pi(a|s) T(s'_k|s,a) and succ[j, s] = s'_k for j = (a, k): [A*K, S] each
     (or [K, S], summed over actions, when every action has the same successor list)."""
-    A, K, S = mdp._succ_t.shape
-    w = pi.T[:, None, :] * mdp._probs_t
-    if mdp._nbr_t is not None:  # same successors for every action: sum over actions first
-        return w.sum(axis=0), mdp._nbr_t
-    return w.reshape(A * K, S), mdp._succ_t.reshape(A * K, S)
+    A, K, S = by_action.successors.shape
+    w = pi.T[:, None, :] * by_action.probs
+    if by_action.shared is not None:  # same successors for every action: sum over actions first
+        return w.sum(axis=0), by_action.shared
+    return w.reshape(A * K, S), by_action.successors.reshape(A * K, S)
 
 
 def _check_proper(mdp: TabularMDP, policy: np.ndarray, what: str) -> None:
@@ -56,10 +58,10 @@ def _check_proper(mdp: TabularMDP, policy: np.ndarray, what: str) -> None:
     if mdp.gamma < 1.0:
         return
     S, A, K = mdp.next_states.shape
-    w = policy[:, :, None] * mdp._probs_used
+    w = policy[:, :, None] * mdp.used_probs
     keep = w > 0
     rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
-    reach = _linalg.reaches_terminal(mdp, rows, mdp.next_states[keep])
+    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
     if not reach.all():
         bad = np.flatnonzero(~reach)
         labels = [mdp.states[i] for i in bad[:5]]
@@ -93,7 +95,7 @@ def bellman_linear_system(mdp: TabularMDP, policy: Any) -> tuple[np.ndarray, np.
     S, A, K = mdp.next_states.shape
     M = np.zeros((S, S))
     rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))
-    np.add.at(M, (rows, mdp.next_states), mdp.gamma * pi[:, :, None] * mdp._probs_used)
+    np.add.at(M, (rows, mdp.next_states), mdp.gamma * pi[:, :, None] * mdp.used_probs)
     return M, policy_reward(mdp, pi)
 
 
@@ -133,19 +135,19 @@ def policy_evaluation(
     pi = check_policy(mdp, policy)
     if method not in ("linear", "iterative"):
         raise ValueError(f"method must be 'linear' or 'iterative', got {method!r}")
+    if method == "iterative":
+        tol = check_positive(tol, "tol")
+        max_iter = check_count(max_iter, "max_iter")
     _check_proper(mdp, pi, "policy_evaluation")
     r = policy_reward(mdp, pi)
     if method == "linear":
-        rows, cols, vals = _linalg.policy_coo(mdp, pi)
+        rows, cols, vals = _linalg.policy_coo(mdp.next_states, mdp.used_probs, mdp.terminal, pi)
         v = _linalg.solve_identity_minus(mdp.n_states, rows, cols, vals, mdp.gamma, r)
         v[mdp.terminal] = 0.0
         return v
-    if tol <= 0:
-        raise ValueError(f"tol must be positive, got {tol}")
-    S, A, K = mdp.next_states.shape
-    w, succ = _policy_weights(mdp, pi)
+    w, succ = _policy_weights(mdp.by_action, pi)
     g = mdp.gamma
-    v = np.zeros(S)
+    v = np.zeros(mdp.n_states)
     for sweep in range(1, max_iter + 1):
         v_new = r + g * np.einsum("js,js->s", w, v[succ])
         if np.max(np.abs(v_new - v)) < tol:
@@ -167,10 +169,10 @@ def action_values(mdp: TabularMDP, v: Any) -> np.ndarray:
     >>> action_values(mdp, v)[0]     # at (1,1): up, down, left, right
     array([ -9. ,  -5.7,  -9. , -12.3])
     """
-    v = np.asarray(v, dtype=float)
+    v = check_finite(v, "v")
     if v.shape != (mdp.n_states,):
         raise ValueError(f"v must have shape ({mdp.n_states},), got {v.shape}")
-    q = mdp.expected_rewards + mdp.gamma * _expected_next(mdp, v)
+    q = mdp.expected_rewards + mdp.gamma * expected_next(mdp.by_action, v).T
     q[mdp.terminal] = 0.0
     q[~mdp.available] = np.nan
     return q
@@ -194,9 +196,10 @@ def finite_horizon_values(
     """
     pi = check_policy(mdp, policy)
     H = mdp.horizon if horizon is None else horizon
-    if H is None or int(H) != H or H < 0:
-        raise ValueError(f"horizon must be a non-negative integer (the MDP has {mdp.horizon})")
-    w, succ = _policy_weights(mdp, pi)
+    if H is None:
+        raise ValueError("horizon must be a non-negative integer (the MDP has none)")
+    H = check_count(H, "horizon", minimum=0)
+    w, succ = _policy_weights(mdp.by_action, pi)
     r = policy_reward(mdp, pi)
     out = np.zeros((int(H) + 1, mdp.n_states))
     for k in range(int(H)):

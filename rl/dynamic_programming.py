@@ -16,7 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl.bellman import action_values, policy_evaluation
+from rl import _linalg
+from rl._checks import check_count, check_positive
+from rl.bellman import action_values, expected_next, policy_evaluation
 from rl.mdp import TabularMDP
 from rl.tabular_policies import greedy_policy, uniform_policy
 
@@ -42,6 +44,7 @@ def policy_iteration(
     >>> [mdp.actions[a] for a in pi.argmax(axis=1)]
     ['down', 'down', 'right', 'up']
     """
+    max_iter = check_count(max_iter, "max_iter")
     pi = uniform_policy(mdp)
     current = None
     for _ in range(max_iter):
@@ -53,6 +56,25 @@ def policy_iteration(
             return v, new
         pi, current = new, choice
     raise RuntimeError(f"policy iteration did not converge in {max_iter} iterations")
+
+
+def _check_terminal_reachable(mdp: TabularMDP) -> None:
+    """With gamma = 1 every state must reach a terminal state under some policy (Def. 3.5)."""
+    if mdp.gamma < 1.0:
+        return
+    S, A, K = mdp.next_states.shape
+    keep = mdp.used_probs > 0  # any available action, with positive probability
+    rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
+    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
+    if not reach.all():
+        bad = np.flatnonzero(~reach)
+        labels = [mdp.states[i] for i in bad[:5]]
+        more = f" (and {bad.size - 5} more)" if bad.size > 5 else ""
+        raise ValueError(
+            f"value_iteration: gamma = 1 with an infinite horizon, but from the states {labels}"
+            f"{more} no policy reaches a terminal state, so their return (Definition 3.5) is not "
+            "defined and value iteration would not converge; use gamma < 1"
+        )
 
 
 def value_iteration(
@@ -67,25 +89,25 @@ def value_iteration(
     Vectorised over states and actions: one sweep is a gather ``v[next_states]`` on the
     [S, A, K] successor arrays. With ``return_sweeps`` also returns the number of sweeps. Raises
     RuntimeError if it has not converged after ``max_iter`` sweeps (possible with gamma = 1).
+    With gamma = 1, a state from which no policy reaches a terminal state is a ValueError before
+    any sweep (its return, Definition 3.5, is undefined), as in :func:`rl.policy_evaluation`.
 
     >>> from rl import treasure_hunt
     >>> v, pi = value_iteration(treasure_hunt())
     >>> v.round(4)
     array([0.5, 0.7, 0.7, 0. ])
     """
-    if tol <= 0:
-        raise ValueError(f"tol must be positive, got {tol}")
-    # States on the last axis: succ, g_probs [A, K, S], r [A, S] (see TabularMDP).
-    succ, g_probs, r = mdp._succ_t, mdp.gamma * mdp._probs_t, mdp._r_t
+    tol = check_positive(tol, "tol")
+    max_iter = check_count(max_iter, "max_iter")
+    _check_terminal_reachable(mdp)
+    # States on the last axis: [A, K, S] and [A, S] (see rl.mdp.ActionMajor).
+    by_action, g, r = mdp.by_action, mdp.gamma, mdp.by_action.rewards
     unavailable = ~mdp.available.T
     mask = unavailable.any()
     fix_terminal = (mdp.terminal & ~mdp.available.any(axis=1)).any()
     v = np.zeros(mdp.n_states)
     for sweep in range(1, max_iter + 1):
-        if mdp._nbr_t is not None:  # one gather serves every action (grid worlds)
-            q = r + np.einsum("aks,ks->as", g_probs, v[mdp._nbr_t])
-        else:
-            q = r + np.einsum("aks,aks->as", g_probs, v[succ])
+        q = r + g * expected_next(by_action, v)
         if mask:
             q[unavailable] = -np.inf
         v_new = q.max(axis=0)  # terminal rows of q are 0: r and T are zero there

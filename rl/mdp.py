@@ -27,6 +27,9 @@ a row of T). ``mdp.transitions`` and ``mdp.rewards`` give the dense arrays back 
 
 Conventions
 -----------
+* Every array of a TabularMDP is read-only (as a Factor's are): solvers use arrays derived from them
+  once, at construction, so an edit would silently change nothing. Build a new MDP instead
+  (:meth:`TabularMDP.with_gamma`, :meth:`TabularMDP.from_successors`).
 * Terminal states end the episode: their values are 0 (Definition 3.6 and the remark after it) and
   their rows of T are ignored (they may be all zeros).
 * ``available[s, a]`` is True when a is in A(s). Rows of T for unavailable actions are ignored.
@@ -37,11 +40,13 @@ Conventions
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
-__all__ = ["TabularMDP", "random_mdp", "check_policy"]
+from rl._checks import check_count
+
+__all__ = ["TabularMDP", "ActionMajor", "random_mdp", "check_policy"]
 
 _ATOL = 1e-9
 _DENSE_LIMIT = 50_000_000  # largest S*A*S we are willing to materialise as a dense array
@@ -55,6 +60,27 @@ def _as_float_array(x: Any, name: str) -> np.ndarray:
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinite entries")
     return arr
+
+
+def _frozen(x: np.ndarray) -> np.ndarray:
+    """A read-only copy (the MDP caches what it derives from its arrays, so they must not change)."""
+    out = np.array(x)
+    out.setflags(write=False)
+    return out
+
+
+class ActionMajor(NamedTuple):
+    """The successor form with states on the last (contiguous) axis, for the solvers' sweeps.
+
+    Reductions over the short action and successor axes are several times faster this way. Grid
+    worlds list the same K successors for every action: then ``shared`` [K, S] is that one list
+    and one gather serves every action (policy evaluation can sum over actions first).
+    """
+
+    successors: np.ndarray  # [A, K, S] intp, s'_k of (s, a)
+    probs: np.ndarray  # [A, K, S], T(s'_k | s, a) where it counts (zero on ignored rows)
+    rewards: np.ndarray  # [A, S], r(s, a) = sum_s' T(s'|s,a) R(s',a,s)
+    shared: np.ndarray | None  # [K, S] when every action has the same successor list
 
 
 def _as_bool_array(x: Any, shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -207,12 +233,15 @@ class TabularMDP:
         self, succ, probs, rews, initial, gamma, terminal, available, states, actions, horizon
     ):
         S, A, _ = succ.shape
-        self.next_states = np.ascontiguousarray(succ, dtype=np.int64)
-        self.next_probs = np.ascontiguousarray(probs, dtype=float)
-        self.next_rewards = np.ascontiguousarray(rews, dtype=float)
+        self.next_states = _frozen(np.ascontiguousarray(succ, dtype=np.int64))
+        self.next_probs = _frozen(np.ascontiguousarray(probs, dtype=float))
+        self.next_rewards = _frozen(np.ascontiguousarray(rews, dtype=float))
         self.n_states, self.n_actions, self.n_successors = S, A, succ.shape[2]
 
-        gamma = float(gamma)
+        try:
+            gamma = float(gamma)
+        except (TypeError, ValueError):
+            raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}") from None
         if not 0.0 <= gamma <= 1.0:
             raise ValueError(f"gamma must lie in [0, 1] (Definition 3.4), got {gamma}")
         self.gamma = gamma
@@ -224,7 +253,7 @@ class TabularMDP:
             raise ValueError(f"initial has negative entries, e.g. lambda({int(np.argmin(lam))})")
         if abs(lam.sum() - 1.0) > _ATOL:
             raise ValueError(f"initial (lambda) sums to {lam.sum():g}, not 1")
-        self.initial = lam
+        self.initial = _frozen(lam)
 
         self.terminal = (
             np.zeros(S, dtype=bool)
@@ -236,6 +265,8 @@ class TabularMDP:
             if available is None
             else _as_bool_array(available, (S, A), "available")
         )
+        self.terminal = _frozen(self.terminal)
+        self.available = _frozen(self.available)
         stuck = ~self.terminal & ~self.available.any(axis=1)
         if stuck.any():
             raise ValueError(
@@ -264,26 +295,22 @@ class TabularMDP:
             raise ValueError(f"states has {len(self.states)} labels for {S} states")
         if len(self.actions) != A:
             raise ValueError(f"actions has {len(self.actions)} labels for {A} actions")
-        if horizon is not None:
-            if int(horizon) != horizon or horizon < 1:
-                raise ValueError(f"horizon must be a positive integer or None, got {horizon}")
-            horizon = int(horizon)
-        self.horizon = horizon
+        self.horizon = check_count(horizon, "horizon", 1, allow_none=True)
 
-        # Cached derived quantities. r[s, a] = sum_s' T(s'|s,a) R(s',a,s); zero where ignored.
-        used = check[:, :, None]
-        self._probs_used = np.where(used, self.next_probs, 0.0)
-        self.expected_rewards = (self._probs_used * self.next_rewards).sum(axis=2)
-        self.expected_rewards.setflags(write=False)
-        # The same arrays with states on the last (contiguous) axis, [A, K, S] and [A, S]:
-        # reductions over the short action/successor axes are several times faster this way.
-        self._succ_t = np.ascontiguousarray(self.next_states.transpose(1, 2, 0)).astype(np.intp)
-        self._probs_t = np.ascontiguousarray(self._probs_used.transpose(1, 2, 0))
-        self._r_t = np.ascontiguousarray(self.expected_rewards.T)
-        # Grid worlds list the same K successors for every action: then one gather [K, S] serves
-        # all actions (``_nbr_t``), and policy evaluation can sum over actions first.
+        # Derived once (the arrays above are read-only, so these stay right).
+        # used_probs[s, a, k] = T(s'_k | s, a) where the row counts (non-terminal s, a in A(s)).
+        self.used_probs = _frozen(np.where(check[:, :, None], self.next_probs, 0.0))
+        # r[s, a] = sum_s' T(s'|s,a) R(s',a,s); zero where ignored.
+        self.expected_rewards = _frozen((self.used_probs * self.next_rewards).sum(axis=2))
+        succ_t = np.ascontiguousarray(self.next_states.transpose(1, 2, 0)).astype(np.intp)
         shared = bool(np.all(self.next_states == self.next_states[:, :1, :]))
-        self._nbr_t = np.ascontiguousarray(self._succ_t[0]) if shared else None
+        self.by_action = ActionMajor(
+            successors=_frozen(succ_t),
+            probs=_frozen(np.ascontiguousarray(self.used_probs.transpose(1, 2, 0))),
+            rewards=_frozen(np.ascontiguousarray(self.expected_rewards.T)),
+            shared=_frozen(np.ascontiguousarray(succ_t[0])) if shared else None,
+        )
+        self._probs_used = self.used_probs  # the old private name (tests/bench reads it)
 
     # ------------------------------------------------------------------ dense views (small MDPs)
     def _dense_arrays(self) -> tuple[np.ndarray, np.ndarray]:
@@ -319,7 +346,7 @@ class TabularMDP:
         """max |s' - s| over transitions with positive probability (used by the banded solver)."""
         s = np.arange(self.n_states)[:, None, None]
         d = np.abs(self.next_states - s)
-        return int(np.where(self._probs_used > 0, d, 0).max())
+        return int(np.where(self.used_probs > 0, d, 0).max())
 
     def state_index(self, label: Any) -> int:
         """Index of the state with this label (e.g. ``(1, 1)`` in the treasure hunt)."""

@@ -378,11 +378,13 @@ class ValueFunction(_Module):
 
     @classmethod
     def tabular(cls, n_states: int, values: Any = None) -> ValueFunction:
-        """A table V(s) = w[s] (zeros by default)."""
+        """A table V(s) = w[s] (zeros by default); ``values`` must be finite."""
         V = cls(n_states, hidden=(), bias=False)
         w = np.zeros(n_states) if values is None else np.asarray(values, dtype=np.float32)
         if w.shape != (n_states,):
             raise ValueError(f"values must have shape ({n_states},), got {w.shape}")
+        if not np.all(np.isfinite(w)):
+            raise ValueError("values contain NaN or infinite entries")
         with torch.no_grad():
             V.v[0].weight.copy_(torch.as_tensor(w, dtype=torch.float32)[None, :])
         return V

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from rl import _linalg
+from rl._checks import check_count
 from rl.bellman import _check_proper, action_values, policy_evaluation
 from rl.mdp import TabularMDP, check_policy
 from rl.tabular_policies import softmax_policy
@@ -54,8 +55,7 @@ def k_step_transition(mdp: TabularMDP, policy: Any, k: int) -> np.ndarray:
     array([1., 0., 0., 0.])
     """
     pi = check_policy(mdp, policy)
-    if int(k) != k or k < 0:
-        raise ValueError(f"k must be a non-negative integer, got {k}")
+    k = check_count(k, "k", minimum=0)
     T = mdp.transitions
     P1 = np.einsum("sa,sat->st", pi, T * mdp.available[:, :, None])
     P1[mdp.terminal] = 0.0
@@ -82,7 +82,7 @@ def on_policy_distribution(mdp: TabularMDP, policy: Any) -> tuple[np.ndarray, np
     """
     pi = check_policy(mdp, policy)
     _check_proper(mdp, pi, "on_policy_distribution")
-    rows, cols, vals = _linalg.policy_coo(mdp, pi)
+    rows, cols, vals = _linalg.policy_coo(mdp.next_states, mdp.used_probs, mdp.terminal, pi)
     lam = np.where(mdp.terminal, 0.0, mdp.initial)
     if not lam.any():
         raise ValueError("every initial state is terminal: eta is zero and mu undefined")

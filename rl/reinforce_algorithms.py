@@ -60,8 +60,10 @@ in Adam with the same learning rates (not in the report; used by the benchmarks)
 from __future__ import annotations
 
 import math
+import numbers
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, fields
 from typing import Any, Literal
 
 import gymnasium as gym
@@ -70,10 +72,12 @@ import torch
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
+from rl._checks import check_count, check_finite, check_positive, check_seed
 from rl.policies import GaussianPolicy, SoftmaxPolicy, ValueFunction
 
 __all__ = [
     "History",
+    "Settings",
     "Episode",
     "Batch",
     "discounted_returns",
@@ -168,7 +172,7 @@ class _Tracker:
     ) -> None:
         self.h = history
         self.target = target_return
-        self.window = _check_int(window, "window")
+        self.window = int(window)
         self.max_env_steps = max_env_steps
         self.progress_every = int(progress_every)
         self.t0 = time.perf_counter()
@@ -207,28 +211,12 @@ class _Tracker:
 # --------------------------------------------------------------------------------------------
 
 
-def _check_int(n: Any, name: str, minimum: int = 1) -> int:
-    if isinstance(n, bool) or int(n) != n or n < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {n!r}")
-    return int(n)
-
-
-def _check_lr(lr: Any, name: str) -> float:
-    if not (isinstance(lr, int | float) and math.isfinite(lr) and lr > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {lr!r}")
-    return float(lr)
-
-
 def _check_gamma(gamma: Any) -> float:
-    if not (isinstance(gamma, int | float) and 0.0 <= gamma <= 1.0):
+    if not (
+        isinstance(gamma, numbers.Real) and not isinstance(gamma, bool) and 0.0 <= gamma <= 1.0
+    ):
         raise ValueError(f"gamma must lie in [0, 1], got {gamma!r}")
     return float(gamma)
-
-
-def _check_update(update: str) -> str:
-    if update not in ("per_step", "episode"):
-        raise ValueError(f"update must be 'per_step' or 'episode', got {update!r}")
-    return update
 
 
 def _optimizer(params: Any, lr: float, kind: str) -> torch.optim.Optimizer:
@@ -340,8 +328,9 @@ def discounted_returns(rewards: Any, gamma: float, last_value: Any = 0.0) -> np.
         raise ValueError(f"rewards must have shape [T] or [T, K], got {r.shape}")
     if not np.all(np.isfinite(r)):
         raise ValueError("rewards contain NaN or infinite entries")
+    last = check_finite(last_value, "last_value")
     g = np.empty_like(r)
-    acc = np.broadcast_to(np.asarray(last_value, dtype=np.float64), r.shape[1:]).copy()
+    acc = np.broadcast_to(last, r.shape[1:]).copy()
     for t in range(r.shape[0] - 1, -1, -1):
         acc = r[t] + gamma * acc
         g[t] = acc
@@ -522,107 +511,216 @@ def batch_returns(
 
 
 # --------------------------------------------------------------------------------------------
-# Algorithms 1 and 2
+# One loop and one update for Algorithms 1-3
 # --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Settings:
+    """What Algorithms 1-3 share: their keyword arguments, validated once (see their docstrings).
+
+    ``n_iterations`` counts episodes (Algorithms 1-2) or rounds of K episodes (Algorithm 3);
+    ``lr_value`` is None without a value function (Algorithm 1). Build one with :meth:`of`.
+    """
+
+    n_iterations: int
+    lr_policy: float
+    gamma: float
+    lr_value: float | None = None
+    update: str = "per_step"
+    discount_weight: bool = False
+    bootstrap_truncated: bool = False
+    optimizer: str = "sgd"
+    seed: int = 0
+    max_env_steps: int | None = None
+    max_episode_steps: int | None = None
+    target_return: float | None = None
+    window: int = 20
+    progress_every: int = 0
+    recording: Any = None
+    log_path: str | None = None
+
+    @classmethod
+    def of(
+        cls, args: Mapping[str, Any], *, iterations: str, lr_policy: str = "lr_policy"
+    ) -> Settings:
+        """Settings from a public function's arguments (``locals()``), every error naming the
+        argument as that function spells it (``n_episodes``, ``lr``)."""
+        kw = {f.name: args[f.name] for f in fields(cls) if f.name in args}
+        kw["n_iterations"] = check_count(args[iterations], iterations)
+        kw["lr_policy"] = check_positive(args[lr_policy], lr_policy)
+        return cls(**kw)
+
+    def __post_init__(self) -> None:
+        checked = {
+            "n_iterations": check_count(self.n_iterations, "n_iterations"),
+            "lr_policy": check_positive(self.lr_policy, "lr_policy"),
+            "gamma": _check_gamma(self.gamma),
+            "lr_value": None
+            if self.lr_value is None
+            else check_positive(self.lr_value, "lr_value"),
+            "seed": check_seed(self.seed),
+            "max_env_steps": check_count(self.max_env_steps, "max_env_steps", allow_none=True),
+            "max_episode_steps": check_count(
+                self.max_episode_steps, "max_episode_steps", allow_none=True
+            ),
+            "window": check_count(self.window, "window"),
+            "progress_every": check_count(self.progress_every, "progress_every", minimum=0),
+        }
+        if self.update not in ("per_step", "episode"):
+            raise ValueError(f"update must be 'per_step' or 'episode', got {self.update!r}")
+        if self.optimizer not in ("sgd", "adam"):
+            raise ValueError(f"optimizer must be 'sgd' or 'adam', got {self.optimizer!r}")
+        if self.target_return is not None:
+            target = self.target_return
+            if not (isinstance(target, numbers.Real) and math.isfinite(target)):
+                raise ValueError(f"target_return must be a finite number or None, got {target!r}")
+            checked["target_return"] = float(target)
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
 
 
 def _weights(T: int, gamma: float, discount_weight: bool) -> np.ndarray:
     return gamma ** np.arange(T, dtype=np.float64) if discount_weight else np.ones(T)
 
 
-def _episode_loop(
-    name: str,
-    env: gym.Env,
+def _episode_as_batch(ep: Episode) -> Batch:
+    """A single episode (Algorithms 1-2) as a batch of K = 1 (Algorithm 3's layout)."""
+    T = len(ep)
+    return Batch(
+        obs=ep.obs[:, None],
+        actions=ep.actions[:, None],
+        rewards=ep.rewards[:, None],
+        valid=np.ones((T, 1), dtype=bool),
+        masks=None if ep.masks is None else ep.masks[:, None],
+        lengths=np.array([T]),
+        final_obs=ep.final_obs[None],
+        terminated=np.array([ep.terminated]),
+        truncated=np.array([ep.truncated]),
+        env_steps=T,
+    )
+
+
+def _step(opt: torch.optim.Optimizer, loss: torch.Tensor) -> None:
+    opt.zero_grad()
+    loss.backward()
+    opt.step()
+
+
+def _update(
+    b: Batch,
+    g: torch.Tensor,
     policy: Policy,
     value_fn: ValueFunction | None,
-    *,
-    n_episodes: int,
-    lr_policy: float,
-    lr_value: float | None,
-    gamma: float,
-    update: str,
-    discount_weight: bool,
-    bootstrap_truncated: bool,
-    optimizer: str,
-    seed: int,
-    max_env_steps: int | None,
-    max_episode_steps: int | None,
-    target_return: float | None,
-    window: int,
-    progress_every: int,
-    recording: Any,
-    log_path: str | None,
+    opt_p: torch.optim.Optimizer,
+    opt_v: torch.optim.Optimizer | None,
+    s: Settings,
+) -> tuple[float, float | None]:
+    """The update of Algorithms 1-3 on one batch (one episode is a batch of K = 1)::
+
+        A_{t,k} = g_{t,k} - V(s_{t,k}, w)   (g_{t,k} without a value function, Algorithm 1)
+        theta  <- theta + alpha_theta (1/K) sum_k w_t A_{t,k} grad log pi(a_{t,k} | s_{t,k}, theta)
+        w      <- w + alpha_w (1/K) sum_k A_{t,k} grad V(s_{t,k}, w)
+
+    at every t with the current parameters (``per_step``, as printed), or once with every t's
+    terms summed (``episode``); w_t = gamma^t with ``discount_weight``, else 1. Terms after an
+    episode's end count zero; the 1/K stays. Returns the mean policy and value losses per term.
+    """
+    K = b.rewards.shape[1]
+    T = b.rewards.shape[0]
+    valid = torch.as_tensor(b.valid, dtype=torch.float32)
+    w = torch.as_tensor(_weights(T, s.gamma, s.discount_weight), dtype=torch.float32)
+    n_terms = float(valid.sum())
+    if s.update == "episode":
+        v_mean = None
+        if value_fn is not None:
+            v = value_fn(b.obs)
+            adv = (g - v.detach()) * valid
+            v_loss = 0.5 * (((g - v) ** 2) * valid).sum() / K
+            _step(opt_v, v_loss)
+            v_mean = v_loss.item() * K / n_terms
+        else:
+            adv = g * valid
+        logp = _policy_log_prob(policy, b.obs, b.actions, b.masks)
+        p_loss = -(w[:, None] * adv * logp).sum() / K
+        _step(opt_p, p_loss)
+        return p_loss.item() * K / n_terms, v_mean
+    p_sum = v_sum = 0.0
+    for t in range(T):
+        if not b.valid[t].any():
+            continue
+        if value_fn is not None:
+            v = value_fn(b.obs[t])
+            adv = (g[t] - v.detach()) * valid[t]  # A <- g - V(s_t, w), before either update
+            v_loss = 0.5 * (((g[t] - v) ** 2) * valid[t]).sum() / K
+            _step(opt_v, v_loss)
+            v_sum += v_loss.item() * K
+        else:
+            adv = g[t] * valid[t]
+        m_t = None if b.masks is None else b.masks[t]
+        logp = _policy_log_prob(policy, b.obs[t], b.actions[t], m_t)
+        p_loss = -(w[t] * adv * logp).sum() / K
+        _step(opt_p, p_loss)
+        p_sum += p_loss.item() * K
+    return p_sum / n_terms, (v_sum / n_terms if value_fn is not None else None)
+
+
+Collect = Callable[[torch.Generator, int | None], Batch]
+
+
+def _train(
+    name: str,
+    collect: Collect,
+    obs_dim: int,
+    policy: Policy,
+    value_fn: ValueFunction | None,
+    s: Settings,
 ) -> History:
-    n_episodes = _check_int(n_episodes, "n_episodes")
-    lr_policy = _check_lr(lr_policy, "lr_policy")
-    gamma = _check_gamma(gamma)
-    update = _check_update(update)
-    enc = _Encoder(env.observation_space, env.action_space, policy)
-    opt_p = _optimizer(policy.parameters(), lr_policy, optimizer)
+    """The loop of Algorithms 1-3: collect a batch, compute g, update, track, stop."""
+    opt_p = _optimizer(policy.parameters(), s.lr_policy, s.optimizer)
     opt_v = None
     if value_fn is not None:
-        if value_fn.obs_dim != enc.dim:
-            raise ValueError(f"value_fn.obs_dim = {value_fn.obs_dim}, observations have {enc.dim}")
-        opt_v = _optimizer(value_fn.parameters(), _check_lr(lr_value, "lr_value"), optimizer)
-    gen = torch.Generator().manual_seed(int(seed))
+        if value_fn.obs_dim != obs_dim:
+            raise ValueError(f"value_fn.obs_dim = {value_fn.obs_dim}, observations have {obs_dim}")
+        opt_v = _optimizer(value_fn.parameters(), s.lr_value, s.optimizer)
+    gen = torch.Generator().manual_seed(s.seed)
     hist = History(name)
-    track = _Tracker(hist, target_return, window, max_env_steps, progress_every)
-    for i in range(n_episodes):
-        ep = collect_episode(env, policy, gen, seed if i == 0 else None, max_episode_steps, enc)
-        T = len(ep)
-        hist.env_steps += T
-        boot = 0.0
-        if value_fn is not None and ep.truncated and bootstrap_truncated:
-            with torch.no_grad():
-                boot = float(value_fn(ep.final_obs))
-        g = torch.as_tensor(discounted_returns(ep.rewards, gamma, boot), dtype=torch.float32)
-        w = torch.as_tensor(_weights(T, gamma, discount_weight), dtype=torch.float32)
-        if update == "episode":
-            logp = _policy_log_prob(policy, ep.obs, ep.actions, ep.masks)
-            if value_fn is not None:
-                v = value_fn(ep.obs)
-                adv = g - v.detach()
-                v_loss = 0.5 * ((g - v) ** 2).sum()
-                opt_v.zero_grad()
-                v_loss.backward()
-                opt_v.step()
-                hist.value_losses.append(v_loss.item() / T)
-            else:
-                adv = g
-            p_loss = -(w * adv * logp).sum()
-            opt_p.zero_grad()
-            p_loss.backward()
-            opt_p.step()
-            hist.policy_losses.append(p_loss.item() / T)
-        else:  # Algorithm 1/2 as printed: an update at every t, at the current parameters
-            p_sum = v_sum = 0.0
-            for t in range(T):
-                m_t = None if ep.masks is None else ep.masks[t]
-                logp = _policy_log_prob(policy, ep.obs[t], ep.actions[t], m_t)
-                if value_fn is not None:
-                    v = value_fn(ep.obs[t])
-                    adv = g[t] - v.detach()  # A <- g - V(s_t, w), before either update
-                    v_loss = 0.5 * (g[t] - v) ** 2
-                    opt_v.zero_grad()
-                    v_loss.backward()
-                    opt_v.step()
-                    v_sum += v_loss.item()
-                else:
-                    adv = g[t]
-                p_loss = -w[t] * adv * logp
-                opt_p.zero_grad()
-                p_loss.backward()
-                opt_p.step()
-                p_sum += p_loss.item()
-            hist.policy_losses.append(p_sum / T)
-            if value_fn is not None:
-                hist.value_losses.append(v_sum / T)
-        track.episode(float(ep.rewards.sum()), T, ep.truncated)
+    track = _Tracker(hist, s.target_return, s.window, s.max_env_steps, s.progress_every)
+    for i in range(s.n_iterations):
+        b = collect(gen, s.seed if i == 0 else None)
+        hist.env_steps += b.env_steps
+        returns = batch_returns(b, s.gamma, value_fn, s.bootstrap_truncated)
+        g = torch.as_tensor(returns, dtype=torch.float32)
+        p_loss, v_loss = _update(b, g, policy, value_fn, opt_p, opt_v, s)
+        hist.policy_losses.append(p_loss)
+        if v_loss is not None:
+            hist.value_losses.append(v_loss)
+        for k in range(b.rewards.shape[1]):
+            track.episode(float(b.rewards[:, k].sum()), int(b.lengths[k]), bool(b.truncated[k]))
         if track.done():
             break
-    if recording is not None:
-        hist.log_to_rerun(recording, log_path or name, window)
+    if s.recording is not None:
+        hist.log_to_rerun(s.recording, s.log_path or name, s.window)
     return hist
+
+
+def _check_value_fn(value_fn: Any) -> None:
+    if not isinstance(value_fn, torch.nn.Module):
+        raise ValueError("value_fn must be a torch.nn.Module such as rl.policies.ValueFunction")
+
+
+def _episodes(env: gym.Env, policy: Policy, max_steps: int | None) -> tuple[Collect, int]:
+    enc = _Encoder(env.observation_space, env.action_space, policy)
+
+    def collect(gen: torch.Generator, seed: int | None) -> Batch:
+        return _episode_as_batch(collect_episode(env, policy, gen, seed, max_steps, enc))
+
+    return collect, enc.dim
+
+
+# --------------------------------------------------------------------------------------------
+# Algorithms 1-3
+# --------------------------------------------------------------------------------------------
 
 
 def reinforce(
@@ -665,28 +763,9 @@ def reinforce(
     >>> len(h.episode_returns), len(h.policy_losses)
     (5, 5)
     """
-    return _episode_loop(
-        "reinforce",
-        env,
-        policy,
-        None,
-        n_episodes=n_episodes,
-        lr_policy=lr,
-        lr_value=None,
-        gamma=gamma,
-        update=update,
-        discount_weight=discount_weight,
-        bootstrap_truncated=False,
-        optimizer=optimizer,
-        seed=seed,
-        max_env_steps=max_env_steps,
-        max_episode_steps=max_episode_steps,
-        target_return=target_return,
-        window=window,
-        progress_every=progress_every,
-        recording=recording,
-        log_path=log_path,
-    )
+    s = Settings.of(locals(), iterations="n_episodes", lr_policy="lr")
+    collect, dim = _episodes(env, policy, s.max_episode_steps)
+    return _train("reinforce", collect, dim, policy, None, s)
 
 
 def reinforce_with_baseline(
@@ -729,35 +808,10 @@ def reinforce_with_baseline(
     >>> len(h.value_losses)
     3
     """
-    if not isinstance(value_fn, torch.nn.Module):
-        raise ValueError("value_fn must be a torch.nn.Module such as rl.policies.ValueFunction")
-    return _episode_loop(
-        "reinforce_with_baseline",
-        env,
-        policy,
-        value_fn,
-        n_episodes=n_episodes,
-        lr_policy=lr_policy,
-        lr_value=lr_value,
-        gamma=gamma,
-        update=update,
-        discount_weight=discount_weight,
-        bootstrap_truncated=bootstrap_truncated,
-        optimizer=optimizer,
-        seed=seed,
-        max_env_steps=max_env_steps,
-        max_episode_steps=max_episode_steps,
-        target_return=target_return,
-        window=window,
-        progress_every=progress_every,
-        recording=recording,
-        log_path=log_path,
-    )
-
-
-# --------------------------------------------------------------------------------------------
-# Algorithm 3
-# --------------------------------------------------------------------------------------------
+    _check_value_fn(value_fn)
+    s = Settings.of(locals(), iterations="n_episodes")
+    collect, dim = _episodes(env, policy, s.max_episode_steps)
+    return _train("reinforce_with_baseline", collect, dim, policy, value_fn, s)
 
 
 def reinforce_batched(
@@ -809,67 +863,11 @@ def reinforce_batched(
     """
     if not isinstance(envs, gym.vector.VectorEnv):
         raise ValueError("envs must be a gymnasium.vector.VectorEnv (e.g. SyncVectorEnv)")
-    if not isinstance(value_fn, torch.nn.Module):
-        raise ValueError("value_fn must be a torch.nn.Module such as rl.policies.ValueFunction")
-    n_iterations = _check_int(n_iterations, "n_iterations")
-    gamma = _check_gamma(gamma)
-    update = _check_update(update)
+    _check_value_fn(value_fn)
+    s = Settings.of(locals(), iterations="n_iterations")
     enc = _Encoder(envs.single_observation_space, envs.single_action_space, policy)
-    if value_fn.obs_dim != enc.dim:
-        raise ValueError(f"value_fn.obs_dim = {value_fn.obs_dim}, observations have {enc.dim}")
-    opt_p = _optimizer(policy.parameters(), _check_lr(lr_policy, "lr_policy"), optimizer)
-    opt_v = _optimizer(value_fn.parameters(), _check_lr(lr_value, "lr_value"), optimizer)
-    gen = torch.Generator().manual_seed(int(seed))
-    K = envs.num_envs
-    hist = History("reinforce_batched")
-    track = _Tracker(hist, target_return, window, max_env_steps, progress_every)
-    for i in range(n_iterations):
-        b = collect_synchronous(envs, policy, gen, seed if i == 0 else None, max_episode_steps, enc)
-        hist.env_steps += b.env_steps
-        T = b.rewards.shape[0]
-        g = torch.as_tensor(
-            batch_returns(b, gamma, value_fn, bootstrap_truncated), dtype=torch.float32
-        )
-        valid = torch.as_tensor(b.valid, dtype=torch.float32)
-        w = torch.as_tensor(_weights(T, gamma, discount_weight), dtype=torch.float32)
-        n_terms = float(valid.sum())
-        if update == "episode":
-            logp = _policy_log_prob(policy, b.obs, b.actions, b.masks)
-            v = value_fn(b.obs)
-            adv = (g - v.detach()) * valid
-            v_loss = 0.5 * (((g - v) ** 2) * valid).sum() / K
-            p_loss = -(w[:, None] * adv * logp).sum() / K
-            for opt, loss in ((opt_v, v_loss), (opt_p, p_loss)):
-                opt.zero_grad()
-                loss.backward()
-                opt.step()
-            hist.policy_losses.append(p_loss.item() * K / n_terms)
-            hist.value_losses.append(v_loss.item() * K / n_terms)
-        else:  # as printed: an update at every t, averaged over the K environments
-            p_sum = v_sum = 0.0
-            for t in range(T):
-                if not b.valid[t].any():
-                    continue
-                m_t = None if b.masks is None else b.masks[t]
-                v = value_fn(b.obs[t])
-                adv = (g[t] - v.detach()) * valid[t]
-                v_loss = 0.5 * (((g[t] - v) ** 2) * valid[t]).sum() / K
-                opt_v.zero_grad()
-                v_loss.backward()
-                opt_v.step()
-                logp = _policy_log_prob(policy, b.obs[t], b.actions[t], m_t)
-                p_loss = -(w[t] * adv * logp).sum() / K
-                opt_p.zero_grad()
-                p_loss.backward()
-                opt_p.step()
-                p_sum += p_loss.item() * K
-                v_sum += v_loss.item() * K
-            hist.policy_losses.append(p_sum / n_terms)
-            hist.value_losses.append(v_sum / n_terms)
-        for k in range(K):
-            track.episode(float(b.rewards[:, k].sum()), int(b.lengths[k]), bool(b.truncated[k]))
-        if track.done():
-            break
-    if recording is not None:
-        hist.log_to_rerun(recording, log_path or "reinforce_batched", window)
-    return hist
+
+    def collect(gen: torch.Generator, seed: int | None) -> Batch:
+        return collect_synchronous(envs, policy, gen, seed, s.max_episode_steps, enc)
+
+    return _train("reinforce_batched", collect, enc.dim, policy, value_fn, s)

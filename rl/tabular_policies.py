@@ -77,7 +77,7 @@ def _proper_choice(
     S = mdp.n_states
     settled = mdp.terminal.copy()
     choice = choice.copy()
-    positive = mdp._probs_used > 0
+    positive = mdp.used_probs > 0
     while True:
         to_settled = (positive & settled[mdp.next_states]).any(axis=2)  # [S, A]
         cand = ties & to_settled & ~settled[:, None]

@@ -1,7 +1,13 @@
 """Gymnasium environments for Chapter 3: the treasure hunt (Example 3.1) and general grid worlds.
 
 Importing this package registers ``gibbs_marl/TreasureHunt-v0`` (keyword arguments ``actions``,
-``slip``, ``horizon``, ``render_mode``).
+``slip``, ``horizon``, ``render_mode``) and ``gibbs_marl/GridWorld-v0`` (those of
+:class:`GridWorld`, e.g. ``gym.make("gibbs_marl/GridWorld-v0", rows=4, cols=4)``).
+
+>>> import gymnasium as gym
+>>> env = gym.make("gibbs_marl/GridWorld-v0", rows=3, cols=3, horizon=20)
+>>> env.unwrapped.mdp.n_states, env.reset(seed=0)[0]
+(9, 0)
 """
 
 from gymnasium.envs.registration import register, registry
@@ -15,3 +21,5 @@ if "gibbs_marl/TreasureHunt-v0" not in registry:
     register(
         id="gibbs_marl/TreasureHunt-v0", entry_point="rl.envs.treasure_hunt_env:TreasureHuntEnv"
     )
+if "gibbs_marl/GridWorld-v0" not in registry:
+    register(id="gibbs_marl/GridWorld-v0", entry_point="rl.envs.gridworld:GridWorld")

@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from rl._checks import check_count
 from rl.mdp import TabularMDP
 
 __all__ = ["GridWorld", "ACTION_NAMES"]
@@ -105,8 +106,42 @@ class GridWorld(gym.Env):
         render_mode: str | None = None,
         state_labels: Sequence[Any] | None = None,
     ) -> None:
-        if int(rows) != rows or int(cols) != cols or rows < 1 or cols < 1:
-            raise ValueError(f"rows and cols must be positive integers, got {rows} x {cols}")
+        """Build the grid, its exact MDP (``self.mdp``) and the Gymnasium spaces.
+
+        Parameters
+        ----------
+        rows, cols : int
+            Grid size; cells (r, c) with 0 <= r < rows, 0 <= c < cols, state r * cols + c.
+        start : cell or sequence of cells
+            Where episodes start (several: uniformly at random, lambda of Definition 3.1).
+        goals, pits, walls : sequences of cells
+            Goals are terminal (default: the bottom-right cell); pits cost ``pit_reward`` on
+            arrival (terminal with ``pits_terminal``); walls are never entered.
+        slip : float in [0, 1]
+            Probability of stumbling into another cell than the intended one (0.2 in Example 3.1).
+        slip_to : "adjacent" or "perpendicular"
+            Stumble into any other adjacent cell (the report's rule) or only sideways.
+        actions : "fixed" or "adjacent"
+            All four actions everywhere (off the grid = stay put), or A(s) = the moves that stay on
+            the grid and off walls (``info["action_mask"]``).
+        pit_reward, goal_reward, step_reward, shaping : float
+            R(s', a, s) = pit_reward if s' is a pit, else shaping (d(s) - d(s')) + step_reward +
+            goal_reward [s' is a goal], d = l1 distance to the nearest goal.
+        pits_terminal : bool
+            Whether pits end the episode.
+        gamma : float in [0, 1]
+            Discount rate of ``self.mdp`` (Definition 3.4).
+        horizon : int or None
+            Episode length: ``truncated`` after this many steps (None: never).
+        render_mode : None or "ansi"
+            ``render()`` returns the grid as text with "ansi".
+        state_labels : sequence, optional
+            Labels of the states in ``self.mdp`` (default (r, c)).
+
+        Stepping before :meth:`reset` is a RuntimeError, as Gymnasium's ``OrderEnforcing``
+        wrapper (applied by ``gym.make``) makes it.
+        """
+        rows, cols = check_count(rows, "rows"), check_count(cols, "cols")
         if not 0.0 <= slip <= 1.0:
             raise ValueError(f"slip must be a probability in [0, 1], got {slip}")
         if slip_to not in ("adjacent", "perpendicular"):
@@ -116,6 +151,7 @@ class GridWorld(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
         rows, cols = int(rows), int(cols)
+        horizon = check_count(horizon, "horizon", 1, allow_none=True)
         S = rows * cols
         self.rows, self.cols, self.horizon, self.render_mode = rows, cols, horizon, render_mode
         self.action_convention = actions
@@ -189,6 +225,7 @@ class GridWorld(gym.Env):
         self._P: dict | None = None
         self.s = int(np.flatnonzero(start_mask)[0])
         self.t = 0
+        self._needs_reset = True
 
     # ------------------------------------------------------------------ FrozenLake-style table
     def transition_table(self, states: Iterable[int] | None = None) -> dict:
@@ -233,9 +270,12 @@ class GridWorld(gym.Env):
         lam = self.mdp.initial
         self.s = int(self.np_random.choice(lam.size, p=lam))
         self.t = 0
+        self._needs_reset = False
         return self.s, self._info(1.0)
 
     def step(self, action):
+        if self._needs_reset:
+            raise RuntimeError("cannot call step() before reset(): call env.reset() first")
         if not self.action_space.contains(action):
             raise ValueError(f"action must be an integer in [0, 4), got {action!r}")
         a = int(action)

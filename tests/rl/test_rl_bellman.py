@@ -184,11 +184,11 @@ def test_shared_successor_fast_path_matches_the_generic_path(actions):
         7, 9, goals=[(6, 8)], pits=[(2, 3)], walls=[(4, 4)], gamma=0.95, actions=actions
     )
     fast = env.mdp
-    assert fast._nbr_t is not None
+    assert fast.by_action.shared is not None
     slow = rl.TabularMDP(
         fast.transitions, fast.rewards, fast.initial, fast.gamma, fast.terminal, fast.available
     )
-    assert slow._nbr_t is None
+    assert slow.by_action.shared is None
     pi = rl.softmax_policy(fast, np.random.default_rng(1).normal(size=(63, 4)))
     for f in (
         lambda m: rl.policy_evaluation(m, pi, method="iterative", tol=1e-12),

@@ -190,7 +190,7 @@ def test_gridworld_perpendicular_slip_like_frozenlake():
 @pytest.mark.parametrize(
     "kwargs, match",
     [
-        (dict(rows=0, cols=3), "positive integers"),
+        (dict(rows=0, cols=3), "rows must be a positive integer"),
         (dict(rows=2, cols=2, slip=1.5), "slip must be"),
         (dict(rows=2, cols=2, goals=[(5, 5)]), "outside"),
         (dict(rows=2, cols=2, goals=[(1, 1)], walls=[(1, 1)]), "overlap"),
