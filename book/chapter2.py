@@ -16,7 +16,8 @@ from pathlib import Path
 import numpy as np
 
 import pgm
-from book.common import Checks, runs_dir, start_recording
+from book.common import Checks, runs_dir
+from flocking.render import start_recording
 from pgm.examples import FIGURE_2_2, FIGURE_2_3
 from pgm.inference.gibbs_sampling import checkerboard_sweep
 

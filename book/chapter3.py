@@ -18,8 +18,10 @@ import numpy as np
 import torch
 
 import rl
-from book.common import Checks, runs_dir, start_recording
+from book.common import Checks, runs_dir
+from flocking.render import start_recording
 from rl.envs import TreasureHuntEnv
+from rl.treasure_hunt import DIAMOND, l1_distance
 
 ARROW = {"up": (0.0, -0.35), "down": (0.0, 0.35), "left": (-0.35, 0.0), "right": (0.35, 0.0)}
 
@@ -229,11 +231,14 @@ def main(
 
     book.section("Example 3.1: the drunk treasure hunter")
     book.compare("R((2,1), down, (1,1))", float(R[s11, down, s21]), 1.0)
+    # The report's line |-1| + |-1| - |0| + |-1| read as printed is 1 + 1 - 0 + 1 = 3; the reward
+    # rl computes is ||(1,1) - (2,2)||_1 - ||(2,1) - (2,2)||_1, the same sum with its brackets.
     book.compare(
         "that sum as printed, |-1| + |-1| - |0| + |-1|",
-        abs(-1) + abs(-1) - abs(0) + abs(-1),
-        1,
-        note="brackets missing: |-1| + |-1| - (|0| + |-1|) = 2 - 1 = 1; the result 1 is right",
+        l1_distance((1, 1), DIAMOND) - l1_distance((2, 1), DIAMOND),
+        3,
+        note="brackets missing: |-1| + |-1| - (|0| + |-1|) = 2 - 1 = 1 (rl.treasure_hunt's "
+        "reward); read as printed the line is 3, but the result 1 is right",
     )
     book.compare("T((2,1) | (1,1), down)", float(T[s11, down, s21]), 0.8)
     book.compare("T((1,2) | (1,1), down)  (stumbling)", float(T[s11, down, s12]), 0.2)

@@ -13,8 +13,13 @@ True
   ERRATUM  P(A=1)                                             computed 0.5          report 0.25
            -> the report rounds the wrong way
 False
+>>> book.agreements, book.errata
+(['Z'], ['P(A=1)'])
 >>> book.summary()
 Chapter 0: 1 agree, 1 erratum: P(A=1)
+
+Recordings are started with :func:`flocking.render.start_recording` (one helper for the book and the
+flocking package).
 """
 
 from __future__ import annotations
@@ -39,11 +44,13 @@ def _fmt(value: object) -> str:
 
 @dataclass
 class Checks:
-    """A running list of worked-example checks for one chapter."""
+    """A running list of worked-example checks for one chapter: ``agreements`` and ``errata`` name
+    every check in order (tests pin both lists), ``agree`` counts the agreements."""
 
     chapter: str
     agree: int = 0
     errata: list[str] = field(default_factory=list)
+    agreements: list[str] = field(default_factory=list)
 
     def section(self, title: str) -> None:
         """Print a section heading."""
@@ -77,6 +84,7 @@ class Checks:
             print(f"           -> {note}")
         if ok:
             self.agree += 1
+            self.agreements.append(what)
         else:
             self.errata.append(what)
         return ok
@@ -91,20 +99,6 @@ class Checks:
         word = "erratum" if n == 1 else "errata"
         listed = (": " + "; ".join(self.errata)) if n else ""
         print(f"{self.chapter}: {self.agree} agree, {n} {word}{listed}")
-
-
-def start_recording(app_id: str, path: str | Path, blueprint: object | None = None):
-    """A Rerun recording written to ``path``, with no viewer and no wall-clock timeline.
-
-    The recording id is the app id, so running a chapter twice writes the same file.
-    """
-    import rerun as rr
-
-    rec = rr.RecordingStream(app_id, recording_id=app_id)
-    rec.save(str(path), default_blueprint=blueprint)
-    rec.set_log_time_enabled(False)
-    rec.set_log_tick_enabled(False)
-    return rec
 
 
 def recording_rows(path: str | Path) -> dict[str, int]:

@@ -35,7 +35,7 @@ import numpy as np
 
 from rl.mdp import TabularMDP
 
-__all__ = ["treasure_hunt", "TREASURE_STATES", "MOVES", "ACTIONS"]
+__all__ = ["treasure_hunt", "l1_distance", "TREASURE_STATES", "MOVES", "ACTIONS", "DIAMOND"]
 
 TREASURE_STATES = [(1, 1), (1, 2), (2, 1), (2, 2)]
 ACTIONS = ["up", "down", "left", "right"]
@@ -43,7 +43,12 @@ MOVES = {"up": (-1, 0), "down": (1, 0), "left": (0, -1), "right": (0, 1)}
 START, PIT, DIAMOND = (1, 1), (1, 2), (2, 2)
 
 
-def _l1(x: tuple[int, int], y: tuple[int, int]) -> int:
+def l1_distance(x: tuple[int, int], y: tuple[int, int]) -> int:
+    """||x - y||_1 = |x_1 - y_1| + |x_2 - y_2|, the distance in the rewards of Example 3.1.
+
+    >>> l1_distance((1, 1), DIAMOND) - l1_distance((2, 1), DIAMOND)   # R((2,1), down, (1,1))
+    1
+    """
     return abs(x[0] - y[0]) + abs(x[1] - y[1])
 
 
@@ -76,7 +81,7 @@ def treasure_hunt(
     R = np.zeros((S, A, S))
     available = np.zeros((S, A), dtype=bool)
     for i, s in enumerate(TREASURE_STATES):
-        adjacent = [t for t in TREASURE_STATES if _l1(s, t) == 1]
+        adjacent = [t for t in TREASURE_STATES if l1_distance(s, t) == 1]
         for j, a in enumerate(ACTIONS):
             target = (s[0] + MOVES[a][0], s[1] + MOVES[a][1])
             on_grid = target in TREASURE_STATES
@@ -89,7 +94,7 @@ def treasure_hunt(
             T[i, j, TREASURE_STATES.index(target)] = 1.0 - slip
             T[i, j, TREASURE_STATES.index(other)] += slip
         for k, s2 in enumerate(TREASURE_STATES):
-            R[i, :, k] = -5.0 if s2 == PIT else _l1(s, DIAMOND) - _l1(s2, DIAMOND)
+            R[i, :, k] = -5.0 if s2 == PIT else l1_distance(s, DIAMOND) - l1_distance(s2, DIAMOND)
     initial = np.array([float(s == START) for s in TREASURE_STATES])
     terminal = np.array([s == DIAMOND for s in TREASURE_STATES])
     return TabularMDP(

@@ -3,6 +3,43 @@
 import book.chapter3 as chapter3
 from book.common import recording_rows
 
+AGREEMENTS = [
+    "R((2,1), down, (1,1))",
+    "T((2,1) | (1,1), down)",
+    "T((1,2) | (1,1), down)  (stumbling)",
+    "T((1,1) | (1,1), up)  (fixed actions: off the grid)",
+    "every row of T sums to 1 (both action conventions)",
+    "A((1,1)), A((1,2)), A((2,1)), A((2,2))",
+    "v11 equation: constant",
+    "v11 equation: coefficients of v11, v21, v12",
+    "v12 equation: constant",
+    "v12 equation: coefficients of v12, v11, v22",
+    "v21 equation: constant",
+    "v21 equation: coefficients of v21, v11, v22",
+    "v_pi((1, 1))  (Bellman's equation 3.1)",
+    "v_pi((1, 2))  (Bellman's equation 3.1)",
+    "v_pi((2, 1))  (Bellman's equation 3.1)",
+    "v_pi((2, 2))  (Bellman's equation 3.1)",
+    "iterative policy evaluation agrees",
+    "chance of staying in the pit under pi",
+    "Lemma 3.1: v = sum_a pi q",
+    "value iteration gives the same policy",
+    "value iteration gives the same v*",
+    "Theorem 3.1 gradient = autograd of lambda^T v",
+    "mu-form x sum eta = grad J (the 'proportional to')",
+    "treasure_hunt/reinforce: greedy policy after 300 episodes = policy iteration's",
+    "treasure_hunt/baseline: greedy policy after 300 episodes = policy iteration's",
+]
+ERRATA = [
+    "that sum as printed, |-1| + |-1| - |0| + |-1|",
+    "T(s'|s,a) over s' lies in",
+    "v_pi((1, 1)) of the 10-step task",
+    "v_pi((1, 2)) of the 10-step task",
+    "v_pi((2, 1)) of the 10-step task",
+    "Lemma 3.2 last line: q((1,1), down)",
+    "the report's improvement rule: argmax_a T(s*|(1,1), a), s* = argmax v",
+]
+
 
 def test_chapter3_prints_checks_and_writes_figure_3_3(tmp_path, capsys):
     path = tmp_path / "chapter3.rrd"
@@ -13,7 +50,13 @@ def test_chapter3_prints_checks_and_writes_figure_3_3(tmp_path, capsys):
     assert any("10-step task" in e for e in book.errata)
     assert any("Lemma 3.2" in e for e in book.errata)
     assert not any("Bellman's equation 3.1" in e for e in book.errata)
-    assert "value iteration gives the same policy" in out and book.agree >= 20
+    assert "value iteration gives the same policy" in out
+    # Every check pinned: one that turns into an ERRATUM (or back) fails here.
+    assert book.agreements == AGREEMENTS
+    assert book.errata == ERRATA
+    assert book.agree == len(AGREEMENTS) == 25
+    # The Example 3.1 bracket check is computed by rl's reward code: 1, against the line's 3.
+    assert "computed 1            report 3" in out
     rows = recording_rows(path)
     for panel in ("uniform", "uniform_10_steps", "optimal"):
         assert rows[f"/figure_3_3/{panel}/cells"] == 1
