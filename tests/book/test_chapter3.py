@@ -65,3 +65,13 @@ def test_chapter3_prints_checks_and_writes_figure_3_3(tmp_path, capsys):
     assert "/figure_3_3/uniform/policy" not in rows
     for s in ("11", "12", "21", "22"):
         assert rows[f"/value_iteration/{s}"] == 41  # v_0 .. v_40
+
+
+def test_book_records_through_the_flocking_helper():
+    """One start_recording, in flocking/render.py: book.common no longer carries a copy."""
+    import book.chapter2 as chapter2
+    import book.common
+    import flocking.render
+
+    assert not hasattr(book.common, "start_recording")
+    assert chapter2.start_recording is chapter3.start_recording is flocking.render.start_recording
