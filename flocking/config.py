@@ -53,6 +53,16 @@ def _check_box(name: str, box: tuple[float, float]) -> None:
         raise ValueError(f"{name} must be a finite interval (low, high) with low < high, got {box}")
 
 
+def _oler_bound(width: float, height: float, spacing: float) -> int:
+    """At most this many points at mutual distances >= spacing fit in a width x height rectangle.
+
+    Oler's inequality (1961) for a convex region of area A and perimeter P, points at mutual
+    distance >= 1: n <= (2/sqrt(3))·A + P/2 + 1; here scaled to the spacing.
+    """
+    area, perimeter = width * height / spacing**2, 2 * (width + height) / spacing
+    return math.floor(2 / math.sqrt(3) * area + perimeter / 2 + 1 + 1e-9)
+
+
 @dataclass(frozen=True)
 class FlockingConfig:
     """Constants of one flocking scenario (units: metres, seconds; see the module docstring)."""
@@ -95,13 +105,18 @@ class FlockingConfig:
     substeps: int = 5  # VMAS flocking: World(..., substeps=5)
     # Ours: optional speed cap |v| <= max_speed after each substep (VMAS: Agent.max_speed=None).
     max_speed: float | None = None
-    # Ours: at most this many projection passes per substep separate overlapping bodies (see
-    # flocking.world); passes stop at the first that finds no overlap, so extra passes cost only
-    # in crowds. In a crush test (30 robots all thrusting at |a| = 3 towards one point, 64 envs,
-    # 300 steps) the deepest overlap is 0.068 m with 1 pass, 0.031 with 2, 0.012 with 4 and
-    # 0.004 with 8; 4 keeps the worst case near a tenth of a robot diameter. 0 = no resolution
-    # (bodies pass through; contacts are still flagged).
-    collision_iterations: int = 4
+    # Ours: the contact solver (flocking.world) projects overlapping bodies apart in Jacobi passes,
+    # walls included, until no robot overlaps a robot, an obstacle or a wall by more than
+    # overlap_tolerance, at most collision_iterations passes per substep. An isolated contact is
+    # resolved exactly by the first pass, so most substeps need one; crowds pushed into a wall
+    # need more: 10 robots thrusting at |a| = 3 into a corner need up to 18 passes, 10 robots in
+    # a line thrusting into a wall up to 46 (tests/flocking/test_world.py). 0 = no resolution
+    # (bodies pass through each other; contacts are still flagged; walls still hold).
+    collision_iterations: int = 64
+    # Ours: 1 mm, a fiftieth of a robot radius and a fifth of collision_tolerance, so the solver's
+    # residue never reads as a collision; a tighter value costs passes in crowds (0.1 mm: 64 passes
+    # leave the line above 0.4 mm deep).
+    overlap_tolerance: float = 1e-3
     # Report footnote 1 / VMAS min_collision_distance: a robot "collides" when the surface gap to a
     # robot or obstacle drops below this (Definition 6.1's collisions, info["collisions"]).
     collision_tolerance: float = 0.005
@@ -219,6 +234,66 @@ class FlockingConfig:
                 f"({2 * self.agent_radius}), got {self.interaction_range}"
             )
 
+        if not (math.isfinite(self.overlap_tolerance) and 0 < self.overlap_tolerance):
+            raise ValueError(
+                f"overlap_tolerance must be finite and > 0, got {self.overlap_tolerance}"
+            )
+        self._check_simulable()
+
+    def _check_simulable(self) -> None:
+        """Refuse scenarios the simulator cannot run: bodies that do not fit, spawn boxes that
+        cannot hold their bodies, substeps too long for the contact solver."""
+        L = self.arena_half_size
+        for what, radius in (
+            ("agent_radius", self.agent_radius),
+            ("obstacle_radius", self.obstacle_radius),
+        ):
+            if radius >= L:
+                raise ValueError(f"{what}={radius} does not fit in the arena [-{L}, {L}]^2")
+        if self.overlap_tolerance >= self.agent_radius:
+            raise ValueError(
+                f"overlap_tolerance={self.overlap_tolerance} must be below agent_radius "
+                f"{self.agent_radius}"
+            )
+        spawns = (
+            ("robots", "agent", self.n_agents, self.agent_radius),
+            ("obstacles", "obstacle", self.n_obstacles, self.obstacle_radius),
+        )
+        for what, prefix, count, radius in spawns:
+            box_x, box_y = getattr(self, f"{prefix}_spawn_x"), getattr(self, f"{prefix}_spawn_y")
+            # centres lie in the box shrunk to keep the whole body inside the arena
+            lo_x, hi_x = max(box_x[0], -L + radius), min(box_x[1], L - radius)
+            lo_y, hi_y = max(box_y[0], -L + radius), min(box_y[1], L - radius)
+            if count and not (lo_x <= hi_x and lo_y <= hi_y):
+                raise ValueError(
+                    f"the {what}' spawn box {box_x} x {box_y} has no room for a centre at least "
+                    f"{radius} (the radius) from every wall"
+                )
+            fit = _oler_bound(hi_x - lo_x, hi_y - lo_y, 2 * radius + self.spawn_clearance)
+            if count > fit:
+                raise ValueError(
+                    f"the {what}' spawn box {box_x} x {box_y} cannot hold {count} {what} "
+                    f"{2 * radius + self.spawn_clearance:g} m apart (centre to centre): at most "
+                    f"{fit} fit (Oler's packing bound); enlarge the box, lower the count or "
+                    "spawn_clearance"
+                )
+        v_max, a_max = self.top_speed(), self.top_acceleration()
+        if math.isinf(v_max):
+            raise ValueError(
+                "drag = 0 with max_speed = None: a constant action accelerates a robot without "
+                "bound, so no substep is short enough for the contact solver; set drag > 0 or "
+                "max_speed"
+            )
+        if v_max * self.substep_dt >= self.agent_radius:
+            need = math.floor(v_max * self.dt / self.agent_radius) + 1
+            raise ValueError(
+                f"dt / substeps = {self.substep_dt:g} s is too long for the contact solver: at the "
+                f"top speed {v_max:.3g} m/s (|a| = {a_max:.3g}) a robot moves "
+                f"{v_max * self.substep_dt:.3g} m per substep, and two robots closing head-on pass "
+                f"through each other unless that stays below agent_radius {self.agent_radius}; "
+                f"use substeps >= {need}, a shorter dt or max_speed"
+            )
+
     # --- derived quantities -----------------------------------------------------------------------
     @property
     def substep_dt(self) -> float:
@@ -234,6 +309,17 @@ class FlockingConfig:
     def simple_observation_dim(self) -> int:
         """dim of (p_i, v_i, p_i - p_c, o_io) = 2 + 2 + 2 + l (18 for l = 12, report §5.1.2)."""
         return 6 + self.lidar_rays
+
+    def top_acceleration(self) -> float:
+        """The largest |a| an action gives: a continuous action clipped to the box [-b, b]^2 has
+        |a| <= b·sqrt(2); a discrete one M·e_k has |a| = M (its -v_i and v_c - v_i actions only slow a
+        robot down towards the target's speed)."""
+        return max(self.action_bound * math.sqrt(2.0), max(self.gibbs_magnitudes))
+
+    def top_speed(self) -> float:
+        """The fastest a robot can go: the terminal speed under `top_acceleration`, or max_speed."""
+        v = self.terminal_speed(self.top_acceleration())
+        return v if self.max_speed is None else min(v, self.max_speed)
 
     def terminal_speed(self, acceleration: float) -> float:
         """Speed a constant acceleration settles at: v = (1-drag)v + dt·a  =>  v = dt·a/drag."""

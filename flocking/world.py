@@ -19,34 +19,42 @@ Dynamics (report §5.1.1: Newtonian, actions are accelerations a_i; VMAS's integ
 
     v ← (1 − drag) · v                          once per step (VMAS applies drag at substep 0)
     repeat `substeps` times, h = dt / substeps:
-        v ← v + a · h ;  p ← p + v · h          semi-implicit Euler
-        resolve contacts (below); keep bodies inside the arena
+        integrate:  v ← v + a · h ;  p ← p + v · h          semi-implicit Euler
+        walls:      clamp every centre into [−L + r, L − r]²
+        contacts:   project overlapping bodies apart, walls included (below)
+        walls:      zero each velocity component out through a wall the robot touches
 
 The target follows the same equations with the constant acceleration ``config.target_acceleration``.
 
 Collisions — positional projection, not VMAS's penalty force. VMAS pushes overlapping bodies apart
 with a stiff force (collision_force 400), so a robot pressing on an obstacle at |a| = 3 sits about
 7.5 mm inside it, and the 5 substeps exist to keep that stiff force stable. We instead project after
-every substep: an overlap δ = r_i + r_j − |p_i − p_j| > 0 between robots moves each by δ/2 along
-the contact normal n_ij = (p_i − p_j)/|p_i − p_j|, and removes the approaching part of the relative
-normal velocity (a perfectly inelastic contact, equal masses); an overlap with an obstacle moves the
-robot by the whole δ and removes its velocity into the obstacle. Obstacles are applied last, so they
-win. Contacts are resolved simultaneously (Jacobi), up to ``collision_iterations`` (4) passes per
-substep, stopping at the first pass that finds no overlap: one pass separates an isolated pair
-exactly, crowds need more. A crowd that keeps thrusting into itself is the worst case: with 30
-robots per env all accelerating at |a| = 3 towards one point for 300 steps the deepest overlap is
-0.012 m with 4 passes (0.068 m with 1; VMAS's penalty force lets each robot of such a pile sink
-3/400 m per robot pushing behind it). Bodies cannot pass through each other as long as the relative
-displacement in one substep, |v_i − v_j|·h, stays below r_i + r_j (0.1 m for two robots; the
-terminal speed 1.7 m/s gives at most 0.07 m).
+every substep, in passes; one pass applies three constraints, each to the result of the one before:
+
+1. robots: with p_ji = p_j − p_i (the report's convention), an overlap δ = 2r − |p_ji| > 0 moves
+   each robot by δ/2 along n = −p_ji/|p_ji| (away from the other) and removes the approaching part
+   of the relative normal velocity (a perfectly inelastic contact, equal masses). All pairs are
+   resolved simultaneously (Jacobi).
+2. obstacles: an overlap δ = r + R − |p_oi| moves the robot by the whole δ (obstacles do not move)
+   and removes its velocity into the obstacle.
+3. walls: the centre is clamped to [−L + r, L − r]² and its velocity out through a wall it touches
+   is zeroed. Walls act last, so the hard constraints (walls, obstacles) win over robot pushes.
+
+Passes repeat until one finds no overlap deeper than ``overlap_tolerance`` (1 mm; the first pass
+resolves any overlap, so an isolated pair ends exactly touching), at most ``collision_iterations``
+(64) times. Because walls are part of every pass, a wall can no longer push a robot back into a
+robot or an obstacle after the contacts were solved: a robot wedged between an obstacle and a wall,
+or a crowd driven into a corner, ends within the tolerance of touching. Crowds need more passes
+than isolated pairs (the push has to travel along the crowd): 10 robots thrusting at |a| = 3 into a
+corner need up to 18, a line of 10 robots thrusting into a wall up to 46; a typical step needs one.
+Bodies cannot pass through each other as long as a robot moves less than its radius per substep
+(``FlockingConfig`` refuses a dt / substeps for which the top speed allows more).
 
 Collision flags: a robot is marked collided in a step if at any substep (before projection) its
 surface gap to another robot or an obstacle is below ``collision_tolerance`` (0.005). Taking the
 minimum over the substeps catches brief contacts that the end-of-step state no longer shows.
-
-Edges: the arena [−L, L]² is walled. A body's centre is clamped to [−L + r, L − r] and its outward
-velocity component is zeroed. Touching a wall is not a collision (Def. 6.1 counts robots and
-obstacles); LIDAR does not see walls (report §5.1: it sees robots and obstacles).
+Touching a wall is not a collision (Def. 6.1 counts robots and obstacles); LIDAR does not see walls
+(report §5.1: it sees robots and obstacles).
 
 Spawning: rejection sampling, vectorised over environments and bodies. All bodies of a kind are drawn
 at once; each body that comes closer than ``r_i + r_j + spawn_clearance`` to a lower-indexed body of
@@ -60,6 +68,8 @@ runs on the same device (CPU and CUDA generators produce different streams).
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import torch
 from torch import Tensor
 
@@ -68,6 +78,66 @@ from flocking.config import FlockingConfig
 __all__ = ["World", "Contacts", "near_mask", "pairwise_offsets"]
 
 _EPS = 1e-9
+_FAR = 1e6  # where empty candidate slots point: farther than anything can reach
+
+
+class _Bodies(NamedTuple):
+    """Centres and velocities split into x and y, each flat (``[E·N]``, or ``[A]`` for a subset).
+
+    Splitting the coordinates keeps size-2 reductions out of the hot loop.
+    """
+
+    px: Tensor
+    py: Tensor
+    vx: Tensor
+    vy: Tensor
+
+    def take(self, rows: Tensor) -> _Bodies:
+        return _Bodies(*(t.index_select(0, rows) for t in self))
+
+    def put(self, rows: Tensor, sub: _Bodies) -> _Bodies:
+        return _Bodies(*(t.index_copy(0, rows, s) for t, s in zip(self, sub, strict=True)))
+
+    def stopped_at(self, limit: float) -> _Bodies:
+        """The walls: centres clamped to [−limit, limit]², no velocity out through a wall touched."""
+        px, py = self.px.clamp(-limit, limit), self.py.clamp(-limit, limit)
+        return _Bodies(px, py, _stop(px, self.vx, limit), _stop(py, self.vy, limit))
+
+
+def _stop(x: Tensor, v: Tensor, limit: float) -> Tensor:
+    """Zero the velocity component v of the bodies at a wall (|x| = limit) that points out."""
+    return torch.where((x.abs() >= limit) & (x * v > 0), 0.0, v)
+
+
+class _Offsets(NamedTuple):
+    """Offsets from an active robot's candidates to it, ``[A, K]`` each (see `World._project_contacts`)."""
+
+    dx: Tensor
+    dy: Tensor
+    d2: Tensor  # dx² + dy²
+
+
+class _Plan(NamedTuple):
+    """The contacts a step examines (see `World._plan`)."""
+
+    rows: Tensor  # [A] flat indices e·N + i of the robots with something in reach
+    robots: Tensor  # [A, K_r] flat indices e·N + j of their candidate robots (sentinel E·N)
+    obstacles: tuple[Tensor, Tensor] | None  # x and y [A, K_o] of their candidate obstacles
+
+
+class _Outcome(NamedTuple):
+    """What `World._run_substeps` returns."""
+
+    bodies: _Bodies  # the state after the step, flat [E·N]
+    robot_hits: Tensor  # [A] bool over plan.rows: came within collision_tolerance of a robot
+    obstacle_hits: Tensor  # [A] bool: ... of an obstacle
+    rows: Tensor  # plan.rows
+    within_budget: bool  # False: a robot left its displacement budget; redo with all pairs
+
+    def flags(self, hits: Tensor, n_envs: int, n_agents: int) -> Tensor:
+        """Per-robot flags ``[E, N]`` from flags over the active rows."""
+        out = torch.zeros(n_envs * n_agents, dtype=torch.bool, device=hits.device)
+        return out.index_put((self.rows,), hits).view(n_envs, n_agents)
 
 
 def _kw(world: World) -> dict:
@@ -261,14 +331,12 @@ class World:
         self.target_vel = self.target_vel.index_put((idx,), torch.zeros(S, 2, **_kw(self)))
 
     # ------------------------------------------------------------------ dynamics
-    def _plan(
-        self, within_r: Tensor, within_o: Tensor | None
-    ) -> tuple[Tensor, Tensor, Tensor | None]:
+    def _plan(self, within_r: Tensor, within_o: Tensor | None) -> _Plan:
         """Which robots need contact checks this step, and against which bodies.
 
         ``within_r`` [E, N, N] / ``within_o`` [E, N, O] mark the robots / obstacles each robot can
-        reach. Returns ``rows`` [A] (flat indices e·N + i of robots with something in reach) and
-        their candidates packed into K = (largest count) slots as flat indices into the robots
+        reach. The plan lists the robots with something in reach (flat indices e·N + i) and their
+        candidates packed into K = (largest count) slots as flat indices into the robots
         (e·N + j) / obstacles (e·O + k), empty slots pointing at a far-away sentinel appended at
         the end. Reach is symmetric, so every candidate of an active robot is itself active.
         """
@@ -278,12 +346,17 @@ class World:
             active = active | within_o.any(-1)
         rows = active.reshape(-1).nonzero().squeeze(-1)
         env = rows // N
-        g_r = self._pack(within_r.reshape(E * N, -1).index_select(0, rows), env * N, E * N)
-        g_o = None
+        robots = self._pack(within_r.reshape(E * N, -1).index_select(0, rows), env * N, E * N)
+        obstacles = None
         if within_o is not None:
             O = within_o.shape[-1]
-            g_o = self._pack(within_o.reshape(E * N, -1).index_select(0, rows), env * O, E * O)
-        return rows, g_r, g_o
+            packed = self._pack(within_o.reshape(E * N, -1).index_select(0, rows), env * O, E * O)
+            if packed.shape[1]:
+                far = torch.full((1,), _FAR, device=self.device, dtype=self.dtype)
+                ox = torch.cat((self.obstacles[..., 0].reshape(-1), far))
+                oy = torch.cat((self.obstacles[..., 1].reshape(-1), far))
+                obstacles = (_take(ox, packed), _take(oy, packed))
+        return _Plan(rows, robots, obstacles)
 
     @staticmethod
     def _pack(within: Tensor, offset: Tensor, sentinel: int) -> Tensor:
@@ -298,123 +371,15 @@ class World:
         packed.scatter_(-1, slot, cols)
         return packed[:, :k]
 
-    def _run_substeps(
-        self,
-        p0: tuple[Tensor, Tensor],
-        v0: tuple[Tensor, Tensor],
-        a: tuple[Tensor, Tensor],
-        rows: Tensor,
-        g_r: Tensor,
-        g_o: Tensor | None,
-        budget: Tensor | None,
-        walls: bool = True,
-    ) -> tuple[Tensor, Tensor, Tensor, Tensor, Tensor, Tensor, bool]:
-        """Integrate one step; contacts are examined for the active robots ``rows`` only.
+    # One substep, in the order the steps run (see the module docstring):
+    #   _integrate -> walls (centres) -> _project_contacts: passes of
+    #   {_separate_robots -> _separate_from_obstacles -> walls (centres)} -> walls (velocities)
 
-        Coordinates are split into x and y (no size-2 reductions in the hot loop) and flattened to
-        [E·N]. ``g_r`` [A, K_r] / ``g_o`` [A, K_o]: candidates of the active robots (see `_plan`).
-        ``budget`` [E, 1] bounds each robot's distance from its start at every substep (None: no
-        check). ``walls=False`` skips the wall clamp (no robot can reach a wall this step).
-        Returns px, py, vx, vy ([E, N] each), robot flags, obstacle flags ([E, N]) and
-        whether the budget held.
-        """
-        cfg = self.config
-        E, N = self.n_envs, cfg.n_agents
-        h = cfg.substep_dt
-        r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
-        far = torch.full((1,), 1e6, device=self.device, dtype=self.dtype)
-        zero = torch.zeros(1, device=self.device, dtype=self.dtype)
-        A, K_r = g_r.shape
-        K_o = 0 if g_o is None else g_o.shape[1]
-        if K_o:
-            ox = _take(torch.cat((self.obstacles[..., 0].reshape(-1), far)), g_o)  # [A, K_o]
-            oy = _take(torch.cat((self.obstacles[..., 1].reshape(-1), far)), g_o)
-        px, py = p0[0].reshape(-1), p0[1].reshape(-1)
-        vx, vy = v0[0].reshape(-1), v0[1].reshape(-1)
-        ax, ay = a[0].reshape(-1), a[1].reshape(-1)
-        hit_r = torch.zeros(A, dtype=torch.bool, device=self.device)
-        hit_o = torch.zeros_like(hit_r)
-        L = cfg.arena_half_size - r
-        lim_rr = (2 * r + tol) ** 2
-        lim_ro = (r + R + tol) ** 2
-        # What projection removes: any overlap on the first pass; on later passes only overlaps
-        # deeper than 0.1 mm (rounding leaves just-separated pairs 1e-9 m inside each other).
-        sep = [((2 * r) ** 2, (r + R) ** 2), ((2 * r - 1e-4) ** 2, (r + R - 1e-4) ** 2)]
-        passes = max(cfg.collision_iterations, 1)
-        resolve = cfg.collision_iterations > 0
-        ok = True
-        pushed = False
-        for _ in range(cfg.substeps):
-            vx, vy = self._speed_cap(vx + ax * h, vy + ay * h)
-            px, py = px + vx * h, py + vy * h
-            for it in range(passes if A else 0):
-                qx, qy = px.index_select(0, rows), py.index_select(0, rows)  # active robots
-                ux, uy = vx.index_select(0, rows), vy.index_select(0, rows)
-                moved = False
-                if K_r:  # robot-robot, d_ij = p_i - p_j over i's candidates j
-                    dx = qx.unsqueeze(1) - _take(torch.cat((px, far)), g_r)
-                    dy = qy.unsqueeze(1) - _take(torch.cat((py, far)), g_r)
-                    d2 = dx * dx + dy * dy
-                    if it == 0:
-                        hit_r = hit_r | (d2 < lim_rr).any(-1)
-                    if resolve and bool((d2 < sep[min(it, 1)][0]).any()):
-                        dist = torch.sqrt(d2)
-                        overlap = (2 * r - dist).clamp_min(0.0)
-                        inv = 1.0 / dist.clamp_min(_EPS)
-                        nx, ny = dx * inv, dy * inv
-                        coincident = dist <= _EPS
-                        if bool(coincident.any()):  # +x towards the larger index: antisymmetric
-                            sign = torch.sign((g_r - rows.unsqueeze(1)).to(self.dtype))
-                            nx = torch.where(coincident, sign, nx)
-                        wx = ux.unsqueeze(1) - _take(torch.cat((vx, zero)), g_r)
-                        wy = uy.unsqueeze(1) - _take(torch.cat((vy, zero)), g_r)
-                        w = (wx * nx + wy * ny).clamp_max(0.0)  # approaching: (v_i - v_j)·n < 0
-                        w = torch.where(overlap > 0, w, torch.zeros_like(w))
-                        qx = qx + 0.5 * (overlap * nx).sum(-1)
-                        qy = qy + 0.5 * (overlap * ny).sum(-1)
-                        ux = ux - 0.5 * (w * nx).sum(-1)
-                        uy = uy - 0.5 * (w * ny).sum(-1)
-                        moved = True
-                if K_o:  # robot-obstacle, applied last: obstacles are hard
-                    dx, dy = qx.unsqueeze(1) - ox, qy.unsqueeze(1) - oy
-                    d2 = dx * dx + dy * dy
-                    if it == 0:
-                        hit_o = hit_o | (d2 < lim_ro).any(-1)
-                    if resolve and bool((d2 < sep[min(it, 1)][1]).any()):
-                        dist = torch.sqrt(d2)
-                        overlap = (r + R - dist).clamp_min(0.0)
-                        inv = 1.0 / dist.clamp_min(_EPS)
-                        nx = torch.where(dist > _EPS, dx * inv, torch.ones_like(dx))
-                        ny = dy * inv
-                        w = (ux.unsqueeze(1) * nx + uy.unsqueeze(1) * ny).clamp_max(0.0)
-                        w = torch.where(overlap > 0, w, torch.zeros_like(w))
-                        qx = qx + (overlap * nx).sum(-1)
-                        qy = qy + (overlap * ny).sum(-1)
-                        ux = ux - (w * nx).sum(-1)
-                        uy = uy - (w * ny).sum(-1)
-                        moved = True
-                if moved:
-                    pushed = True
-                    px, py = px.index_copy(0, rows, qx), py.index_copy(0, rows, qy)
-                    vx, vy = vx.index_copy(0, rows, ux), vy.index_copy(0, rows, uy)
-                if not resolve or not moved:
-                    break  # flags only, or nothing overlaps any more
-            if walls:  # clamp the centre to [-L + r, L - r] and zero the outward velocity
-                vx = torch.where(((px > L) & (vx > 0)) | ((px < -L) & (vx < 0)), 0.0, vx)
-                vy = torch.where(((py > L) & (vy > 0)) | ((py < -L) & (vy < 0)), 0.0, vy)
-                px, py = px.clamp(-L, L), py.clamp(-L, L)
-            # Free flight keeps every robot within its budget by construction; only contact
-            # pushes (and the walls, which only ever hold a robot back) can move it further.
-            if budget is not None and pushed:
-                mx, my = px.view(E, N) - p0[0], py.view(E, N) - p0[1]
-                if bool((mx * mx + my * my > budget * budget).any()):
-                    ok = False
-                    break
-        flags_r = torch.zeros(E * N, dtype=torch.bool, device=self.device)
-        flags_o = torch.zeros_like(flags_r)
-        flags_r = flags_r.index_put((rows,), hit_r).view(E, N)
-        flags_o = flags_o.index_put((rows,), hit_o).view(E, N)
-        return px.view(E, N), py.view(E, N), vx.view(E, N), vy.view(E, N), flags_r, flags_o, ok
+    def _integrate(self, b: _Bodies, ax: Tensor | float, ay: Tensor | float) -> _Bodies:
+        """Semi-implicit Euler over h = dt / substeps: v ← v + a·h (capped at max_speed), p ← p + v·h."""
+        h = self.config.substep_dt
+        vx, vy = self._speed_cap(b.vx + ax * h, b.vy + ay * h)
+        return _Bodies(b.px + vx * h, b.py + vy * h, vx, vy)
 
     def _speed_cap(self, vx: Tensor, vy: Tensor) -> tuple[Tensor, Tensor]:
         vmax = self.config.max_speed
@@ -422,6 +387,150 @@ class World:
             return vx, vy
         scale = torch.clamp(vmax / torch.sqrt(vx * vx + vy * vy).clamp_min(_EPS), max=1.0)
         return vx * scale, vy * scale
+
+    def _separate_robots(self, q: _Bodies, b: _Bodies, plan: _Plan, d: _Offsets) -> _Bodies:
+        """Robot–robot projection, Jacobi over the candidates j of each active robot i.
+
+        ``d`` holds d_ij = p_i − p_j = −p_ji (from j to i) and |d_ij|². With the overlap
+        δ = 2r − |d_ij| > 0 and the normal n = d_ij / |d_ij|: p_i ← p_i + (δ/2)·n, and
+        v_i ← v_i − (w/2)·n with w = min(0, (v_i − v_j)·n), the approaching part of the relative
+        normal velocity (inelastic contact, equal masses). Coincident robots are pushed apart
+        along ±x, the smaller index towards −x: antisymmetric.
+        """
+        r = self.config.agent_radius
+        dist = torch.sqrt(d.d2)
+        overlap = (2 * r - dist).clamp_min(0.0)
+        inv = 1.0 / dist.clamp_min(_EPS)
+        nx, ny = d.dx * inv, d.dy * inv
+        coincident = dist <= _EPS
+        if bool(coincident.any()):
+            sign = torch.sign((plan.robots - plan.rows.unsqueeze(1)).to(self.dtype))
+            nx = torch.where(coincident, sign, nx)
+        zero = torch.zeros(1, device=self.device, dtype=self.dtype)
+        wx = q.vx.unsqueeze(1) - _take(torch.cat((b.vx, zero)), plan.robots)
+        wy = q.vy.unsqueeze(1) - _take(torch.cat((b.vy, zero)), plan.robots)
+        w = (wx * nx + wy * ny).clamp_max(0.0)
+        w = torch.where(overlap > 0, w, 0.0)
+        return _Bodies(
+            q.px + 0.5 * (overlap * nx).sum(-1),
+            q.py + 0.5 * (overlap * ny).sum(-1),
+            q.vx - 0.5 * (w * nx).sum(-1),
+            q.vy - 0.5 * (w * ny).sum(-1),
+        )
+
+    def _separate_from_obstacles(self, q: _Bodies, d: _Offsets) -> _Bodies:
+        """Robot–obstacle projection: obstacles do not move, so the robot takes the whole δ.
+
+        ``d`` holds d_io = p_i − o = −p_oi. With δ = r + R − |d_io| > 0 and n = d_io / |d_io|:
+        p_i ← p_i + δ·n and v_i ← v_i − min(0, v_i·n)·n. A centre exactly on an obstacle's
+        centre leaves along +x.
+        """
+        cfg = self.config
+        dist = torch.sqrt(d.d2)
+        overlap = (cfg.agent_radius + cfg.obstacle_radius - dist).clamp_min(0.0)
+        inv = 1.0 / dist.clamp_min(_EPS)
+        nx = torch.where(dist > _EPS, d.dx * inv, 1.0)
+        ny = d.dy * inv
+        w = (q.vx.unsqueeze(1) * nx + q.vy.unsqueeze(1) * ny).clamp_max(0.0)
+        w = torch.where(overlap > 0, w, 0.0)
+        return _Bodies(
+            q.px + (overlap * nx).sum(-1),
+            q.py + (overlap * ny).sum(-1),
+            q.vx - (w * nx).sum(-1),
+            q.vy - (w * ny).sum(-1),
+        )
+
+    def _project_contacts(
+        self, b: _Bodies, plan: _Plan, walls: bool, far: Tensor
+    ) -> tuple[_Bodies, Tensor | None, Tensor | None, bool]:
+        """Up to ``collision_iterations`` Jacobi passes over the active robots' contacts.
+
+        One pass: separate robots, then separate them from obstacles (on the updated centres, so
+        obstacles win over robots), then clamp their centres inside the walls (walls win over
+        both). Passes stop at the first that finds no overlap deeper than the tolerance (any
+        overlap on the first pass, ``overlap_tolerance`` after). Returns the bodies and, over
+        ``plan.rows``, which robots came within ``collision_tolerance`` of a robot / an obstacle
+        before the projection (None: no such candidates), and whether any robot was moved.
+        """
+        cfg = self.config
+        r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
+        L = cfg.arena_half_size - r
+        rows = plan.rows
+        hit_r = hit_o = None
+        pushed = False
+        resolve = cfg.collision_iterations > 0
+        for it in range(max(cfg.collision_iterations, 1)):
+            slop = 0.0 if it == 0 else cfg.overlap_tolerance
+            q = b.take(rows)
+            moved = False
+            if plan.robots.shape[1]:
+                dx = q.px.unsqueeze(1) - _take(torch.cat((b.px, far)), plan.robots)  # p_i - p_j
+                dy = q.py.unsqueeze(1) - _take(torch.cat((b.py, far)), plan.robots)
+                d = _Offsets(dx, dy, dx * dx + dy * dy)
+                if it == 0:
+                    hit_r = (d.d2 < (2 * r + tol) ** 2).any(-1)
+                if resolve and bool((d.d2 < (2 * r - slop) ** 2).any()):
+                    q = self._separate_robots(q, b, plan, d)
+                    moved = True
+            if plan.obstacles is not None:
+                dx = q.px.unsqueeze(1) - plan.obstacles[0]  # p_i - o
+                dy = q.py.unsqueeze(1) - plan.obstacles[1]
+                d = _Offsets(dx, dy, dx * dx + dy * dy)
+                if it == 0:
+                    hit_o = (d.d2 < (r + R + tol) ** 2).any(-1)
+                if resolve and bool((d.d2 < (r + R - slop) ** 2).any()):
+                    q = self._separate_from_obstacles(q, d)
+                    moved = True
+            if not moved:
+                break  # flags only, or nothing overlaps any more
+            if walls:
+                q = q.stopped_at(L)
+            b = b.put(rows, q)
+            pushed = True
+        return b, hit_r, hit_o, pushed
+
+    def _run_substeps(
+        self,
+        start: _Bodies,
+        a: tuple[Tensor, Tensor],
+        plan: _Plan,
+        budget: Tensor | None,
+        walls: bool,
+    ) -> _Outcome:
+        """Integrate one step from ``start`` (flat [E·N] state, drag already applied).
+
+        Each substep: integrate, clamp every centre inside the walls, project the active robots'
+        contacts (`_project_contacts`), stop every robot's velocity out through a wall it touches.
+        ``budget`` [E, 1] bounds each robot's distance from its start at every substep (None: no
+        check); ``walls=False`` skips the walls (no robot can reach one this step).
+        """
+        cfg = self.config
+        E, N = self.n_envs, cfg.n_agents
+        L = cfg.arena_half_size - cfg.agent_radius
+        far = torch.full((1,), _FAR, device=self.device, dtype=self.dtype)
+        b = start
+        no_hit = torch.zeros(plan.rows.shape[0], dtype=torch.bool, device=self.device)
+        hit_r = hit_o = no_hit
+        contacts = plan.rows.numel() > 0
+        pushed = False
+        for _ in range(cfg.substeps):
+            b = self._integrate(b, *a)
+            if walls:
+                b = b._replace(px=b.px.clamp(-L, L), py=b.py.clamp(-L, L))
+            if contacts:
+                b, near_r, near_o, moved = self._project_contacts(b, plan, walls, far)
+                pushed = pushed or moved
+                hit_r = hit_r if near_r is None else hit_r | near_r
+                hit_o = hit_o if near_o is None else hit_o | near_o
+            if walls:  # the centres are inside already
+                b = b._replace(vx=_stop(b.px, b.vx, L), vy=_stop(b.py, b.vy, L))
+            # Free flight keeps every robot within its budget by construction; only contact
+            # pushes (and the walls, which only ever hold a robot back) can move it further.
+            if budget is not None and pushed:
+                mx, my = (b.px - start.px).view(E, N), (b.py - start.py).view(E, N)
+                if bool((mx * mx + my * my > budget * budget).any()):
+                    return _Outcome(b, hit_r, hit_o, plan.rows, False)
+        return _Outcome(b, hit_r, hit_o, plan.rows, True)
 
     def step(self, accelerations: Tensor) -> Contacts:
         """Advance every environment by one time step ``dt`` under accelerations ``[E, N, 2]``.
@@ -440,15 +549,23 @@ class World:
         """
         cfg = self.config
         E, N = self.n_envs, cfg.n_agents
+        if not isinstance(accelerations, Tensor):
+            raise TypeError(
+                f"accelerations must be a torch.Tensor, got {type(accelerations).__name__}"
+            )
         if tuple(accelerations.shape) != (E, N, 2):
             raise ValueError(
                 f"accelerations must have shape {(E, N, 2)}, got {tuple(accelerations.shape)}"
             )
         a = accelerations.to(device=self.device, dtype=self.dtype)
         keep = 1.0 - cfg.drag
-        ax, ay = a[..., 0].contiguous(), a[..., 1].contiguous()
-        px, py = self.positions[..., 0].contiguous(), self.positions[..., 1].contiguous()
-        vx, vy = keep * self.velocities[..., 0], keep * self.velocities[..., 1]
+        ax, ay = a[..., 0].contiguous().view(-1), a[..., 1].contiguous().view(-1)
+        start = _Bodies(
+            self.positions[..., 0].reshape(-1),
+            self.positions[..., 1].reshape(-1),
+            keep * self.velocities[..., 0].reshape(-1),
+            keep * self.velocities[..., 1].reshape(-1),
+        )
         r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
         slack = 0.05
         everything = torch.ones(E, N, N, dtype=torch.bool, device=self.device) & ~self._eye
@@ -457,42 +574,47 @@ class World:
             if cfg.n_obstacles
             else None
         )
+        walls = True
         if self.exhaustive:
             plan, budget = self._plan(everything, all_obstacles), None
         else:
-            speed = torch.sqrt(vx * vx + vy * vy) + cfg.dt * torch.sqrt(ax * ax + ay * ay)
-            D = cfg.dt * speed.amax(-1).view(E, 1, 1)  # [E, 1, 1]
+            speed = torch.sqrt(start.vx * start.vx + start.vy * start.vy) + cfg.dt * torch.sqrt(
+                ax * ax + ay * ay
+            )
+            D = cfg.dt * speed.view(E, N).amax(-1).view(E, 1, 1)  # [E, 1, 1]
             p0 = self.positions
             within_r = near_mask(p0, p0, 2 * r + tol + 2 * D + slack)
             within_o = None
             if cfg.n_obstacles:
                 within_o = near_mask(p0, self.obstacles, r + R + tol + D + slack / 2)
             plan, budget = self._plan(within_r & ~self._eye, within_o), D.view(E, 1) + slack / 2
-        walls = True
-        if budget is not None:  # can any robot reach a wall this step?
-            margin = cfg.arena_half_size - r - budget.view(E, 1, 1)
-            walls = bool((self.positions.abs() >= margin).any())
-        out = self._run_substeps((px, py), (vx, vy), (ax, ay), *plan, budget, walls)
-        if not out[-1]:
+            margin = cfg.arena_half_size - r - budget.view(E, 1, 1)  # can a robot reach a wall?
+            walls = bool((p0.abs() >= margin).any())
+        out = self._run_substeps(start, (ax, ay), plan, budget, walls)
+        if not out.within_budget:
             plan = self._plan(everything, all_obstacles)
-            out = self._run_substeps((px, py), (vx, vy), (ax, ay), *plan, None)
-        px, py, vx, vy, rr_hit, ro_hit, _ = out
-        self.positions = torch.stack((px, py), dim=-1)
-        self.velocities = torch.stack((vx, vy), dim=-1)
-        # the target: same dynamics, no contacts, walled
-        h, L = cfg.substep_dt, cfg.arena_half_size
-        tx, ty = self.target_pos[:, 0], self.target_pos[:, 1]
-        ux, uy = keep * self.target_vel[:, 0], keep * self.target_vel[:, 1]
+            out = self._run_substeps(start, (ax, ay), plan, None, True)
+        b = out.bodies
+        self.positions = torch.stack((b.px, b.py), dim=-1).view(E, N, 2)
+        self.velocities = torch.stack((b.vx, b.vy), dim=-1).view(E, N, 2)
+        self._move_target()
+        return Contacts(out.flags(out.robot_hits, E, N), out.flags(out.obstacle_hits, E, N))
+
+    def _move_target(self) -> None:
+        """The target: the robots' dynamics under ``target_acceleration``, walled, no contacts."""
+        cfg = self.config
+        keep = 1.0 - cfg.drag
+        t = _Bodies(
+            self.target_pos[:, 0],
+            self.target_pos[:, 1],
+            keep * self.target_vel[:, 0],
+            keep * self.target_vel[:, 1],
+        )
         acc_x, acc_y = cfg.target_acceleration
         for _ in range(cfg.substeps):
-            ux, uy = self._speed_cap(ux + acc_x * h, uy + acc_y * h)
-            tx, ty = tx + ux * h, ty + uy * h
-            ux = torch.where(((tx > L) & (ux > 0)) | ((tx < -L) & (ux < 0)), 0.0, ux)
-            uy = torch.where(((ty > L) & (uy > 0)) | ((ty < -L) & (uy < 0)), 0.0, uy)
-            tx, ty = tx.clamp(-L, L), ty.clamp(-L, L)
-        self.target_pos = torch.stack((tx, ty), dim=-1)
-        self.target_vel = torch.stack((ux, uy), dim=-1)
-        return Contacts(rr_hit, ro_hit)
+            t = self._integrate(t, acc_x, acc_y).stopped_at(cfg.arena_half_size)
+        self.target_pos = torch.stack((t.px, t.py), dim=-1)
+        self.target_vel = torch.stack((t.vx, t.vy), dim=-1)
 
     # ------------------------------------------------------------------ queries
     def surface_gaps(self) -> tuple[Tensor, Tensor]:

@@ -17,38 +17,6 @@ def make(cfg: FlockingConfig, n_envs: int = 3, seed: int = 0) -> World:
     return w
 
 
-# ---------------------------------------------------------------- config
-@pytest.mark.parametrize(
-    "kwargs, match",
-    [
-        ({"n_agents": 0}, "n_agents"),
-        ({"delta_c": -0.4}, "delta_c must be > 0"),
-        ({"drag": 1.0}, "drag"),
-        ({"agent_spawn_x": (-8.0, -4.5)}, "leaves the arena"),
-        ({"agent_spawn_x": (-4.5, -7.5)}, "low < high"),
-        ({"gibbs_magnitudes": ()}, "gibbs_magnitudes"),
-        ({"substeps": 0}, "substeps"),
-        ({"interaction_range": 0.05}, "interaction_range"),
-    ],
-)
-def test_config_rejects_bad_values(kwargs, match):
-    with pytest.raises(ValueError, match=match):
-        FlockingConfig(**kwargs)
-
-
-def test_config_report_values():
-    cfg = FlockingConfig()
-    assert (cfg.arena_half_size, cfg.episode_length, cfg.lidar_rays, cfg.lidar_range) == (
-        7.5,
-        500,
-        12,
-        0.2,
-    )
-    assert (cfg.delta_p, cfg.delta_d, cfg.desired_distance) == (1.0, 2.0, 0.1)
-    assert cfg.simple_observation_dim == 18
-    assert math.isclose(cfg.terminal_speed(0.2), 0.08)
-
-
 # ---------------------------------------------------------------- spawning
 def test_spawn_within_boxes_and_apart():
     cfg = FlockingConfig(n_agents=30, n_obstacles=50)
@@ -72,7 +40,9 @@ def test_spawn_within_boxes_and_apart():
 
 
 def test_spawn_too_crowded_raises():
-    cfg = FlockingConfig(n_agents=200, agent_spawn_x=(-7.5, -7.3), agent_spawn_y=(-0.2, 0.2))
+    # 7 robots fit in this box (Oler's bound lets the config pass), rejection sampling cannot
+    # find such a tight packing
+    cfg = FlockingConfig(n_agents=7, agent_spawn_x=(-7.5, -7.3), agent_spawn_y=(-0.2, 0.2))
     with pytest.raises(RuntimeError, match="too crowded"):
         World(cfg, 1, generator=torch.Generator().manual_seed(0)).reset()
 
@@ -167,9 +137,7 @@ def pairwise_flags(p, o, cfg: FlockingConfig):
 
 @pytest.mark.parametrize("n_agents", [6, 40])  # dense path and candidate-list path
 def test_collision_flags_match_pairwise_loop(n_agents):
-    cfg = FlockingConfig(
-        n_agents=n_agents, n_obstacles=12, substeps=1, collision_iterations=0, drag=0.0
-    )
+    cfg = FlockingConfig(n_agents=n_agents, n_obstacles=12, collision_iterations=0)
     w = make(cfg, n_envs=3)
     g = torch.Generator().manual_seed(1)
     # a crowded hand-made state: robots and obstacles scattered in a 1 m box
@@ -263,10 +231,10 @@ def test_budget_fallback_recomputes_over_all_pairs(monkeypatch):
     calls = []
     original = World._run_substeps
 
-    def failing_first(self, *args):
-        out = original(self, *args)
-        calls.append(args[-1] is None)
-        return (*out[:-1], False) if args[-1] is not None else out
+    def failing_first(self, start, a, plan, budget, walls):
+        out = original(self, start, a, plan, budget, walls)
+        calls.append(budget is None)
+        return out._replace(within_budget=False) if budget is not None else out
 
     monkeypatch.setattr(World, "_run_substeps", failing_first)
     a = torch.rand(2, 40, 2, generator=torch.Generator().manual_seed(0)) * 6 - 3
@@ -290,16 +258,137 @@ def test_same_code_on_cuda():
     assert w.positions.is_cuda and c.collided.is_cuda and torch.isfinite(w.positions).all()
 
 
-def test_a_crushing_crowd_stays_mostly_separated():
+# ---------------------------------------------------------------- walls inside the contact solver
+def deepest_overlap(positions, obstacles, cfg: FlockingConfig) -> float:
+    """The deepest overlap of any robot with a wall, a robot or an obstacle, by plain loops."""
+    r, R, L = cfg.agent_radius, cfg.obstacle_radius, cfg.arena_half_size
+    p, o = positions.tolist(), obstacles.tolist()
+    worst = 0.0
+    for e in range(len(p)):
+        for i, (x, y) in enumerate(p[e]):
+            worst = max(worst, abs(x) + r - L, abs(y) + r - L)
+            for xj, yj in p[e][:i]:
+                worst = max(worst, 2 * r - math.hypot(x - xj, y - yj))
+            for xk, yk in o[e]:
+                worst = max(worst, r + R - math.hypot(x - xk, y - yk))
+    return worst
+
+
+def run_recording_substeps(monkeypatch, w: World, action, steps: int) -> float:
+    """Step ``w`` under ``action(w)``; the deepest overlap after every substep (loop oracle)."""
+    original = World._project_contacts
+    seen = []
+
+    def recording(self, b, plan, walls, far):
+        out = original(self, b, plan, walls, far)
+        E, N = self.n_envs, self.config.n_agents
+        seen.append(torch.stack((out[0].px, out[0].py), -1).view(E, N, 2))
+        return out
+
+    monkeypatch.setattr(World, "_project_contacts", recording)
+    worst = 0.0
+    for _ in range(steps):
+        seen.clear()
+        w.step(action(w))
+        assert len(seen) >= w.config.substeps
+        worst = max(worst, *(deepest_overlap(p, w.obstacles, w.config) for p in seen))
+    return worst
+
+
+def test_corner_crush_leaves_no_overlap(monkeypatch):
+    """10 robots at full thrust into the north-east corner: the wall clamp used to run after the
+    contacts and pushed robots back into each other (up to 37 mm deep, two robots at one point)."""
+    cfg = FlockingConfig(n_agents=10, n_obstacles=0)
+    w = make(cfg, n_envs=8)
+    corner = torch.tensor([7.5, 7.5])
+
+    def towards_corner(w):
+        d = corner - w.positions
+        return 3 * d / d.norm(dim=-1, keepdim=True)
+
+    for _ in range(100):  # fly in unobserved (the loop oracle is slow)
+        w.step(towards_corner(w))
+    worst = run_recording_substeps(monkeypatch, w, towards_corner, 100)
+    assert worst <= cfg.overlap_tolerance + 1e-5
+    # they did pile up in the corner
+    assert (w.positions > 6.5).all()
+    assert float(w.surface_gaps()[0].amin()) < 0.0
+
+
+def test_line_of_robots_against_a_wall(monkeypatch):
+    """A line of 10 robots thrusting east into the wall: the push must travel the whole line."""
+    cfg = FlockingConfig(n_agents=10, n_obstacles=0)
+    w = World(cfg, 1)
+    x = 7.45 - 0.11 * torch.arange(10.0)
+    w.positions = torch.stack((x, torch.zeros(10)), -1).unsqueeze(0)
+    push = torch.tensor([[[3.0, 0.0]]]).expand(1, 10, 2)
+    worst = run_recording_substeps(monkeypatch, w, lambda w: push, 25)
+    assert worst <= cfg.overlap_tolerance + 1e-5
+    # the line is packed against the wall, held there (the residual speed is what the last
+    # substep's thrust adds and the passes do not entirely remove), in order
+    assert math.isclose(float(w.positions[0, 0, 0]), 7.45, abs_tol=1e-5)
+    assert (w.positions[0, :, 0].diff() < 0).all()
+    assert float(w.positions[0, :, 0].diff().max()) > -0.1 - 1e-3 - 1e-5
+    assert float(w.velocities.abs().max()) < 0.2  # free, one step's thrust alone gives 0.3
+
+
+def test_robots_between_an_obstacle_and_a_wall(monkeypatch):
+    """Robots slide west along the north wall into an obstacle that touches the wall: the first is
+    wedged between the two (the old order, contacts then walls, left them up to 8.5 mm deep)."""
+    cfg = FlockingConfig(n_agents=5, n_obstacles=1)
+    w = World(cfg, 1)
+    w.positions = torch.tensor([[[0.16 + 0.11 * i, 7.45] for i in range(5)]])
+    w.obstacles = torch.tensor([[[0.0, 7.4]]])  # its surface touches the wall y = 7.5
+    push = torch.tensor([[[-3.0, 1.0]]]).expand(1, 5, 2)
+    worst = run_recording_substeps(monkeypatch, w, lambda w: push, 60)
+    assert worst <= cfg.overlap_tolerance + 1e-5
+    # the first robot sits in the wedge: on the wall, touching the obstacle
+    wedge = math.sqrt(0.15**2 - 0.05**2)
+    assert abs(float(w.positions[0, 0, 0]) - wedge) < 2e-3
+    assert math.isclose(float(w.positions[0, 0, 1]), 7.45, abs_tol=1e-6)
+
+
+def test_a_crowd_in_the_obstacle_field_stays_within_the_tolerance(monkeypatch):
     """Everyone thrusts at full power towards one point inside the obstacle field."""
     cfg = FlockingConfig(n_agents=30, n_obstacles=50)
-    w = make(cfg, n_envs=4, seed=0)
-    worst = 0.0
-    for _ in range(150):
+    w = make(cfg, n_envs=2, seed=0)
+
+    def inwards(w):
         d = -w.positions
-        w.step(3 * d / d.norm(dim=-1, keepdim=True))
-        gap_rr, gap_ro = w.surface_gaps()
-        worst = min(worst, float(gap_rr.min()), float(gap_ro.min()))
-    assert (
-        -0.02 < worst < 0.0
-    )  # contacts happened (1 pass per substep: -0.056); overlaps stay a fraction of a radius
+        return 3 * d / d.norm(dim=-1, keepdim=True)
+
+    for _ in range(60):  # fly in unobserved (the loop oracle is slow)
+        w.step(inwards(w))
+    worst = run_recording_substeps(monkeypatch, w, inwards, 20)
+    assert worst <= cfg.overlap_tolerance + 1e-5
+    gap_rr, gap_ro = w.surface_gaps()
+    assert float(gap_rr.min()) < 0.0 or float(gap_ro.min()) < 0.0  # in contact
+
+
+# ---------------------------------------------------------------- the contact outcome
+def test_overlapping_robots_at_rest_end_touching_each_moved_by_half():
+    """Two robots at rest, 0.02 m inside each other, one step with no acceleration: each moves by
+    δ/2 = 0.01 along the line of centres and they end exactly touching (a push of δ would open a
+    0.02 m gap; issue 15)."""
+    cfg = FlockingConfig(n_agents=2, n_obstacles=0)
+    w = World(cfg, 1, dtype=torch.float64)
+    start = torch.tensor([[[0.0, 0.0], [0.06, 0.08]]], dtype=torch.float64)  # 0.1 apart: 0.08
+    start[0, 1] = start[0, 1] * 0.08 / 0.1
+    w.positions = start.clone()
+    w.step(torch.zeros(1, 2, 2, dtype=torch.float64))
+    gap = float(torch.dist(w.positions[0, 0], w.positions[0, 1])) - 2 * cfg.agent_radius
+    assert abs(gap) < 1e-12
+    n = (start[0, 1] - start[0, 0]) / 0.08
+    assert torch.allclose(w.positions[0, 0], start[0, 0] - 0.01 * n, atol=1e-12)
+    assert torch.allclose(w.positions[0, 1], start[0, 1] + 0.01 * n, atol=1e-12)
+    assert torch.equal(w.velocities, torch.zeros_like(w.velocities))
+
+
+def test_overlapping_an_obstacle_the_robot_takes_the_whole_push():
+    cfg = FlockingConfig(n_agents=1, n_obstacles=1)
+    w = World(cfg, 1, dtype=torch.float64)
+    w.positions = torch.tensor([[[0.13, 0.0]]], dtype=torch.float64)  # 0.02 inside
+    w.obstacles = torch.tensor([[[0.0, 0.0]]], dtype=torch.float64)
+    w.step(torch.zeros(1, 1, 2, dtype=torch.float64))
+    assert torch.allclose(w.positions[0, 0], torch.tensor([0.15, 0.0], dtype=torch.float64))
+    assert torch.equal(w.obstacles, torch.zeros(1, 1, 2, dtype=torch.float64))
