@@ -64,8 +64,8 @@ def start_recording(
 ) -> rr.RecordingStream:
     """A recording written to ``path``: no viewer, no wall clock, no tick timeline.
 
-    The recording id is the app id, so the same inputs write the same file. (``book.common`` has the
-    same helper; packages do not import ``book``.)
+    The recording id is the app id, so the same inputs write the same file. The book's chapter
+    scripts record through this helper too.
     """
     rec = rr.RecordingStream(app_id, recording_id=app_id)
     rec.save(str(path), default_blueprint=blueprint)

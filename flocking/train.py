@@ -181,7 +181,7 @@ DEFAULT_PPO: dict[str, Any] = dict(
 
 # Ours: the simple scheme with its defects fixed (see the learning issue's first try): d_r = 0.1 is
 # contact distance for two robots of radius 0.05, so R^d paid robots for touching; 0.35 keeps a gap.
-TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.5, delta_c=2.0)
+TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.1, delta_c=2.0, delta_p=3.0)
 
 # Ours, the Gibbs energies tuned for learning (see GibbsCoefficients for each meaning); the report's
 # values are GibbsCoefficients() and train with --coefficients report. Why each change:
@@ -558,6 +558,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--hidden", type=int, nargs="+", default=list(d.hidden))
     p.add_argument("--embed-dim", type=int, default=d.embed_dim)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
+    p.add_argument("--episode-length", type=int, default=d.episode_length, help="T (tests only)")
     p.add_argument("--ppo", nargs="*", default=[], help="PPOConfig overrides, e.g. ent_coef=0.01")
     p.add_argument("--name", default=None, help="run directory name (default: from the args)")
     p.add_argument("--runs", default="runs", help="parent directory of the run")
@@ -599,6 +600,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         hidden=tuple(args.hidden),
         embed_dim=args.embed_dim,
         checkpoint_every=args.checkpoint_every,
+        episode_length=args.episode_length,
         ppo=_parse_ppo(args.ppo),
     )
 

@@ -1,0 +1,129 @@
+"""Evaluate a trained run: ``python -m flocking.evaluate --run runs/<name> --episodes 10``.
+
+Loads ``runs/<name>/policy.pt`` (written by ``python -m flocking.train``), runs it through the one
+evaluation path of `flocking.evaluation` on each configuration (default: the report's seven, or
+``--configs "10,20 30,50"``), and prints the success rate, flocking order and tracking distance
+(mean ± std over episodes) beside the classical controllers on the same episodes (``--no-controllers``
+leaves them out). It then records one episode of the policy (Figure 6.2's view; by default 30
+robots among 50 obstacles) to ``runs/<name>/episode.rrd``.
+
+A policy with per-robot parameters (``--independent`` in training) drives only flocks of its own
+size; its other configurations are skipped with a note.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from dataclasses import replace
+from pathlib import Path
+
+import torch
+
+from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
+from flocking.evaluation import (
+    EVALUATION_SEED,
+    Evaluation,
+    PolicyActor,
+    evaluate,
+    evaluate_controllers,
+    format_table,
+)
+
+__all__ = ["actor_for_run", "main"]
+
+
+def actor_for_run(run: str | Path, deterministic: bool = False) -> tuple[PolicyActor, dict]:
+    """The run's trained policy as an evaluation actor, and the run's description (run.json)."""
+    from flocking.train import load_policy
+
+    policy, desc = load_policy(run)
+    train = desc["train"]
+    attention = train["policy"] == "attention"
+    actor = PolicyActor(
+        policy,
+        "discrete" if attention else "continuous",
+        "neighbourhood" if attention else "vector",
+        reward=train["scheme"],
+        deterministic=deterministic,
+    )
+    return actor, desc
+
+
+def parse_configs(text: str) -> tuple[tuple[int, int], ...]:
+    """``"all"`` or ``"5,10 30,50"`` -> ((5, 10), (30, 50))."""
+    if text == "all":
+        return REPORT_CONFIGURATIONS
+    try:
+        out = tuple(tuple(int(x) for x in c.split(",")) for c in text.split())
+    except ValueError:
+        out = ()
+    if not out or any(len(c) != 2 for c in out):
+        raise SystemExit(f"--configs must be 'all' or pairs like '10,20 30,50', got {text!r}")
+    return out  # type: ignore[return-value]
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(
+        prog="python -m flocking.evaluate", description=__doc__.split("\n")[0]
+    )
+    p.add_argument("--run", required=True, help="a run directory (runs/<name> or results/<name>)")
+    p.add_argument("--episodes", type=int, default=10)
+    p.add_argument("--configs", default="all", help="'all' or e.g. '10,20 30,50'")
+    p.add_argument("--steps", type=int, default=None, help="steps per episode (default T = 500)")
+    p.add_argument("--seed", type=int, default=EVALUATION_SEED)
+    p.add_argument("--no-controllers", action="store_true")
+    p.add_argument("--record", default="30,50", help="configuration to record, or 'none'")
+    p.add_argument("--record-steps", type=int, default=300)
+    p.add_argument("--threads", type=int, default=None)
+    args = p.parse_args(argv)
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    run = Path(args.run)
+    actor, desc = actor_for_run(run)
+    train = desc["train"]
+    configs = parse_configs(args.configs)
+    if not train.get("shared", True):
+        own = (train["agents"], train["obstacles"])
+        skipped = [c for c in configs if c[0] != train["agents"]]
+        configs = tuple(c for c in configs if c[0] == train["agents"]) or (own,)
+        if skipped:
+            print(f"per-robot parameters for {train['agents']} robots: skipping {skipped}")
+    name = run.name
+    results: list[Evaluation] = evaluate(
+        {name: actor}, configs, episodes=args.episodes, steps=args.steps, seed=args.seed
+    )
+    if not args.no_controllers:
+        results = (
+            evaluate_controllers(
+                configurations=configs,
+                episodes=args.episodes,
+                steps=args.steps,
+                seed=args.seed,
+                verbose=False,
+            )
+            + results
+        )
+    print(
+        format_table(
+            results,
+            notes={
+                name: f"{train['scheme']} scheme, {train['policy']} policy, seed {train['seed']}"
+            },
+        )
+    )
+    if args.record != "none":
+        from flocking.render import record_episode
+
+        (n, o), *_ = parse_configs(args.record)
+        config = replace(FlockingConfig(), n_agents=n, n_obstacles=o)
+        if train.get("shared", True) or n == train["agents"]:
+            path = record_episode(
+                run / "episode.rrd", actor, config, steps=args.record_steps, seed=args.seed
+            )
+            print(f"recorded {path} ({n} robots, {o} obstacles, {args.record_steps} steps)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

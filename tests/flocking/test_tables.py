@@ -1,0 +1,95 @@
+"""flocking.tables and flocking.evaluate: learned rows come from evaluation runs of checkpoints;
+jobs run in-process or as Ray tasks with the same results."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from flocking import evaluate as evaluate_cli
+from flocking import tables
+from flocking.tables import Method
+
+TINY = (
+    "--scheme",
+    "gibbs",
+    "--policy",
+    "attention",
+    "--episode-length",
+    "20",
+    "--hidden",
+    "16",
+    "--embed-dim",
+    "8",
+    "--checkpoint-every",
+    "1",
+    "--ppo",
+    "n_steps=10",
+    "n_minibatches=2",
+    "update_epochs=1",
+)
+
+
+def tiny_method(seeds=(0, 1)) -> Method:
+    return Method("Tiny PPO-AA", TINY, seeds=seeds, train_on=(3, 2))
+
+
+def test_learned_rows_are_evaluations_of_the_checkpoints(tmp_path, capsys):
+    m = tiny_method(seeds=(0,))
+    tables.train_jobs((m,), str(tmp_path), budget=20 * 3 * 2, envs=2)  # one round
+    run = tmp_path / m.run_name(0)
+    assert (run / "policy.pt").exists()
+    rows, notes = tables.evaluate_runs((m,), tmp_path, ((3, 2), (4, 1)), episodes=2, steps=50)
+    assert [(r.method, r.n_agents, r.n_obstacles, r.episodes) for r in rows] == [
+        ("Tiny PPO-AA", 3, 2, 2),
+        ("Tiny PPO-AA", 4, 1, 2),  # a shared policy drives other flock sizes
+    ]
+    assert "trained on (3, 2), seeds [0]" in notes["Tiny PPO-AA"]
+    # the same numbers as evaluating the checkpoint directly
+    actor, _ = evaluate_cli.actor_for_run(run)
+    from flocking.config import FlockingConfig
+    from flocking.evaluation import rollout
+
+    direct = rollout(actor, FlockingConfig(n_agents=3, n_obstacles=2), 2, steps=50)
+    assert rows[0].success_mean == pytest.approx(float(direct.success.mean()))
+    assert rows[0].order_mean == pytest.approx(float(direct.order.nanmean()))
+    # the evaluate command prints the same table cells and records an episode
+    code = evaluate_cli.main(
+        [
+            "--run",
+            str(run),
+            "--episodes",
+            "2",
+            "--configs",
+            "3,2",
+            "--record",
+            "4,1",
+            "--record-steps",
+            "5",
+            "--no-controllers",
+        ]
+    )
+    out = capsys.readouterr().out
+    assert code == 0 and "tracking distance" in out and "recorded" in out
+    assert (run / "episode.rrd").stat().st_size > 0
+    with pytest.raises(FileNotFoundError, match="policy.pt is missing"):
+        tables.evaluate_runs((tiny_method(seeds=(5,)),), tmp_path, ((3, 2),), episodes=1)
+
+
+def test_ray_tasks_equal_in_process_runs(tmp_path):
+    ray = pytest.importorskip("ray")
+    m = tiny_method()
+    budget = 20 * 3 * 2  # one round of episodes: two iterations
+    tables.train_jobs((m,), str(tmp_path / "local"), budget=budget, envs=2)
+    try:
+        tables.train_jobs((m,), str(tmp_path / "ray"), budget=budget, envs=2, workers=2)
+    finally:
+        ray.shutdown()
+    for s in m.seeds:
+        a = torch.load(tmp_path / "local" / m.run_name(s) / "policy.pt", weights_only=True)
+        b = torch.load(tmp_path / "ray" / m.run_name(s) / "policy.pt", weights_only=True)
+        for k in a["policy"]:
+            assert torch.equal(a["policy"][k], b["policy"][k]), (s, k)
+        assert json.loads(a["config"])["train"]["seed"] == s
