@@ -16,6 +16,8 @@ tensor([0.5000])
 
 from __future__ import annotations
 
+import math
+from numbers import Real
 from typing import Literal
 
 import torch
@@ -35,6 +37,8 @@ def success_rate(collided: Tensor) -> Tensor:
     Returns:
         ``[n_envs]`` float: Φ_s of each environment's episode.
     """
+    if not isinstance(collided, Tensor):
+        raise TypeError(f"collided must be a torch.Tensor, got {type(collided).__name__}")
     if collided.dtype != torch.bool:
         raise ValueError(f"collided must be a bool tensor, got dtype {collided.dtype}")
     if collided.ndim == 3:
@@ -75,9 +79,21 @@ def flocking_order(
             row i marks N_i,t, e.g. ``info["neighbours"]`` stacked over time. The diagonal is
             ignored (a robot is not its own neighbour).
 
+        eps: speeds at or below this count as "no heading"; a finite number >= 0.
+
     Returns:
         ``[n_envs]`` float.
+
+    Raises TypeError for inputs that are not tensors, ValueError for NaN or infinite velocities
+    and for an eps that is NaN, infinite or negative.
     """
+    for name, x in (("velocities", velocities), ("neighbours", neighbours)):
+        if not isinstance(x, Tensor):
+            raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    if not (
+        isinstance(eps, Real) and not isinstance(eps, bool) and math.isfinite(eps) and eps >= 0
+    ):
+        raise ValueError(f"eps must be a finite number >= 0, got {eps!r}")
     if velocities.ndim == 3:
         velocities = velocities.unsqueeze(1)
     if neighbours.ndim == 3:
@@ -94,6 +110,8 @@ def flocking_order(
         )
     if isolated not in ("exclude", "zero"):
         raise ValueError(f"isolated must be 'exclude' or 'zero', got {isolated!r}")
+    if not bool(torch.isfinite(velocities).all()):
+        raise ValueError("velocities contain NaN or infinite values")
     v = velocities.float()
     speed = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
     unit = torch.where(speed > eps, v / speed.clamp_min(eps), torch.zeros_like(v))

@@ -31,6 +31,7 @@ tensor([[[0.1000, 0.2000, 0.2000, 0.2000]]])
 from __future__ import annotations
 
 import math
+from numbers import Real
 
 import torch
 from torch import Tensor
@@ -40,10 +41,43 @@ from flocking.world import near_mask
 __all__ = ["ray_directions", "lidar", "cast_rays"]
 
 
+def _check_rays(n_rays: object) -> None:
+    if not isinstance(n_rays, int) or isinstance(n_rays, bool) or n_rays < 1:
+        raise ValueError(f"n_rays must be an int >= 1, got {n_rays!r}")
+
+
+def _check_length(name: str, value: object, *, zero_ok: bool = False) -> None:
+    """A length in metres: a finite real number > 0 (>= 0 where ``zero_ok``)."""
+    ok = isinstance(value, Real) and not isinstance(value, bool) and math.isfinite(value)
+    if not ok or value < 0 or (value == 0 and not zero_ok):
+        bound = ">= 0" if zero_ok else "> 0"
+        raise ValueError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+def _check_points(name: str, x: object, n_envs: int | None = None) -> None:
+    """Centres: a float tensor ``[E, n, 2]`` (E = ``n_envs`` if given) of finite coordinates."""
+    if not isinstance(x, Tensor):
+        raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}")
+    if x.dim() != 3 or x.shape[-1] != 2 or not x.is_floating_point():
+        raise ValueError(
+            f"{name} must be a float tensor [n_envs, n, 2], got {tuple(x.shape)} {x.dtype}"
+        )
+    if n_envs is not None and x.shape[0] != n_envs:
+        raise ValueError(f"{name} has {x.shape[0]} environments, the robots {n_envs}")
+    if not bool(torch.isfinite(x).all()):
+        raise ValueError(f"{name} contain NaN or infinite coordinates")
+
+
 def ray_directions(
     n_rays: int, device: str | torch.device = "cpu", dtype: torch.dtype = torch.float32
 ) -> Tensor:
-    """Unit vectors e_k at angles 2πk/n_rays, ``[n_rays, 2]``."""
+    """Unit vectors e_k at angles 2πk/n_rays, ``[n_rays, 2]``.
+
+    >>> d = ray_directions(4)                         # e_1 points along +y
+    >>> d.shape, bool(torch.allclose(d[1], torch.tensor([0.0, 1.0])))
+    (torch.Size([4, 2]), True)
+    """
+    _check_rays(n_rays)
     theta = torch.arange(n_rays, device=device, dtype=torch.float64) * (2 * math.pi / n_rays)
     return torch.stack((torch.cos(theta), torch.sin(theta)), dim=-1).to(dtype)
 
@@ -62,6 +96,28 @@ def cast_rays(
     ``exclude_self``: the circles are the casting robots themselves (M = N); circle i is skipped
     for the rays of robot i, so a robot never sees itself.
     """
+    _check_points("origins", origins)
+    _check_points("centres", centres, origins.shape[0])
+    if not isinstance(directions, Tensor) or directions.dim() != 2 or directions.shape[-1] != 2:
+        raise ValueError("directions must be a tensor [n_rays, 2] (see ray_directions)")
+    _check_length("radius", radius)
+    _check_length("max_range", max_range)
+    _check_length("ray_start", ray_start, zero_ok=True)
+    if exclude_self and centres.shape[1] != origins.shape[1]:
+        raise ValueError("exclude_self needs the circles to be the casting robots (M = N)")
+    return _cast(origins, centres, radius, directions, max_range, ray_start, exclude_self)
+
+
+def _cast(
+    origins: Tensor,
+    centres: Tensor,
+    radius: float,
+    directions: Tensor,
+    max_range: float,
+    ray_start: float,
+    exclude_self: bool,
+) -> Tensor:
+    """`cast_rays` on validated arguments."""
     E, N, _ = origins.shape
     M = centres.shape[1]
     L = directions.shape[0]
@@ -111,14 +167,23 @@ def lidar(
         robot_radius: radius of the robots as seen by the others (needed if ``see_robots``).
         see_robots: True for the simple scheme (the report's modification of VMAS: robots see
             each other), False for the Gibbs scheme (o_io: "anything other than other robots").
+
+    Raises ValueError for NaN or infinite centres, radii or ranges that are not finite and
+    positive, ``n_rays < 1``; TypeError for centres that are not tensors (numpy arrays, lists).
     """
-    directions = ray_directions(n_rays, positions.device, positions.dtype)
-    out = cast_rays(positions, obstacles, obstacle_radius, directions, max_range, ray_start)
+    _check_points("positions", positions)
+    _check_points("obstacles", obstacles, positions.shape[0])
+    _check_rays(n_rays)
+    _check_length("obstacle_radius", obstacle_radius)
+    _check_length("max_range", max_range)
+    _check_length("ray_start", ray_start, zero_ok=True)
     if see_robots:
         if robot_radius is None:
             raise ValueError("robot_radius is required when see_robots=True")
-        robots = cast_rays(
-            positions, positions, robot_radius, directions, max_range, ray_start, exclude_self=True
-        )
+        _check_length("robot_radius", robot_radius)
+    directions = ray_directions(n_rays, positions.device, positions.dtype)
+    out = _cast(positions, obstacles, obstacle_radius, directions, max_range, ray_start, False)
+    if see_robots:
+        robots = _cast(positions, positions, robot_radius, directions, max_range, ray_start, True)
         out = torch.minimum(out, robots)
     return out

@@ -89,3 +89,41 @@ def test_success_rate_matches_loop_and_reduces_time():
         success_rate(torch.zeros(2, 5))
     with pytest.raises(ValueError, match="shape"):
         success_rate(torch.zeros(5, dtype=torch.bool))
+
+
+@pytest.mark.parametrize(
+    "change, error, match",
+    [
+        ({"velocities": torch.full((1, 3, 2), float("nan"))}, ValueError, "velocities contain NaN"),
+        ({"velocities": torch.full((1, 3, 2), float("inf"))}, ValueError, "velocities contain NaN"),
+        ({"eps": float("nan")}, ValueError, "eps must be a finite number >= 0"),
+        ({"eps": -1.0}, ValueError, "eps must be a finite number >= 0, got -1.0"),
+        (
+            {"velocities": torch.ones(1, 3, 2).numpy()},
+            TypeError,
+            "velocities must be a torch.Tensor",
+        ),
+        (
+            {"neighbours": [[[False] * 3] * 3]},
+            TypeError,
+            "neighbours must be a torch.Tensor, got list",
+        ),
+    ],
+)
+def test_flocking_order_refuses_silent_wrong_numbers(change, error, match):
+    """NaN velocities and a NaN eps used to give order 0, a negative eps -0.25 (a cosine of a
+    zero vector counted as a heading)."""
+    args = {
+        "velocities": torch.tensor([[[1.0, 0.0], [0.0, 0.0], [-1.0, 0.1]]]),
+        "neighbours": ~torch.eye(3, dtype=torch.bool).unsqueeze(0),
+    }
+    args.update(change)
+    with pytest.raises(error, match=match):
+        flocking_order(args.pop("velocities"), args.pop("neighbours"), **args)
+
+
+def test_flocking_order_accepts_eps_zero_and_success_rate_refuses_numpy():
+    v = torch.tensor([[[1.0, 0.0], [1.0, 0.0]]])
+    assert float(flocking_order(v, ~torch.eye(2, dtype=torch.bool).unsqueeze(0), eps=0)) == 1.0
+    with pytest.raises(TypeError, match="collided must be a torch.Tensor, got ndarray"):
+        success_rate(torch.zeros(2, 3, dtype=torch.bool).numpy())

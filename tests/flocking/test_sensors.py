@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from flocking.sensors import lidar
+from flocking.sensors import cast_rays, lidar, ray_directions
 
 
 def lidar_loop(pos, obs, R, r, n_rays, rng, start, see_robots):
@@ -103,3 +103,62 @@ def test_a_robot_never_sees_itself_and_known_distances():
 def test_see_robots_needs_their_radius():
     with pytest.raises(ValueError, match="robot_radius"):
         lidar(torch.zeros(1, 2, 2), torch.zeros(1, 0, 2), 0.1, see_robots=True)
+
+
+# ---------------------------------------------------------------- bad inputs: errors, not readings
+NAN = float("nan")
+
+
+@pytest.mark.parametrize(
+    "change, error, match",
+    [
+        ({"positions": torch.tensor([[[NAN, 0.0]]])}, ValueError, "positions contain NaN"),
+        ({"positions": torch.tensor([[[math.inf, 0.0]]])}, ValueError, "positions contain NaN"),
+        ({"obstacles": torch.tensor([[[0.25, NAN]]])}, ValueError, "obstacles contain NaN"),
+        ({"obstacle_radius": -0.1}, ValueError, "obstacle_radius must be a finite number > 0"),
+        ({"obstacle_radius": NAN}, ValueError, "obstacle_radius"),
+        ({"max_range": -1.0}, ValueError, "max_range"),
+        ({"ray_start": -0.05}, ValueError, "ray_start must be a finite number >= 0"),
+        ({"n_rays": 0}, ValueError, "n_rays must be an int >= 1"),
+        ({"n_rays": 1.5}, ValueError, "n_rays must be an int >= 1"),
+        ({"n_rays": True}, ValueError, "n_rays"),
+        ({"see_robots": True, "robot_radius": -0.05}, ValueError, "robot_radius"),
+        ({"positions": [[[0.0, 0.0]]]}, TypeError, "positions must be a torch.Tensor, got list"),
+        ({"obstacles": torch.zeros(1, 1, 2).numpy()}, TypeError, "got ndarray"),
+        ({"obstacles": torch.zeros(2, 1, 2)}, ValueError, "2 environments, the robots 1"),
+        ({"positions": torch.zeros(1, 2)}, ValueError, r"\[n_envs, n, 2\]"),
+    ],
+)
+def test_lidar_refuses_bad_inputs(change, error, match):
+    """Each of these used to return readings (NaN centres and a negative radius: "nothing there"
+    on every ray; a negative range: -1 everywhere) or fail inside (n_rays = 0: ZeroDivisionError)."""
+    args = {
+        "positions": torch.zeros(1, 1, 2),
+        "obstacles": torch.tensor([[[0.25, 0.0]]]),
+        "obstacle_radius": 0.1,
+    }
+    args.update(change)
+    with pytest.raises(error, match=match):
+        lidar(
+            args.pop("positions"),
+            args.pop("obstacles"),
+            args.pop("obstacle_radius"),
+            **args,
+        )
+
+
+def test_ray_directions_and_cast_rays_refuse_bad_inputs():
+    with pytest.raises(ValueError, match="n_rays must be an int >= 1, got 0"):
+        ray_directions(0)
+    dirs = ray_directions(4)
+    p = torch.zeros(1, 1, 2)
+    with pytest.raises(ValueError, match="radius"):
+        cast_rays(p, p + 0.2, -0.1, dirs, 0.2)
+    with pytest.raises(ValueError, match="origins contain NaN"):
+        cast_rays(p * NAN, p + 0.2, 0.1, dirs, 0.2)
+    with pytest.raises(ValueError, match="exclude_self"):
+        cast_rays(p, torch.zeros(1, 2, 2), 0.1, dirs, 0.2, exclude_self=True)
+    # valid input still reads: the circle 0.2 east, radius 0.1, is 0.1 away along e_0
+    assert torch.allclose(
+        cast_rays(p, p + torch.tensor([0.2, 0.0]), 0.1, dirs, 0.2)[0, 0, 0], torch.tensor(0.1)
+    )
