@@ -464,6 +464,11 @@ class MLPPolicy(_PolicyBase):
             std = log_std.exp().expand_as(mean)
         return mean, std
 
+    @torch.no_grad()
+    def mode(self, obs: Tensor) -> tuple[Tensor, dict[str, Any]]:
+        """The distribution's mode μ(o_i) (deterministic evaluation) and no env kwargs."""
+        return self._params(self._check(obs))[0], {}
+
     def forward(self, obs: Tensor, action: Tensor | None = None) -> PolicyOutput:
         x = self._check(obs)
         mean, std = self._params(x)
@@ -753,6 +758,12 @@ class AttentionPolicy(_PolicyBase):
     def logits(self, obs: dict[str, Tensor]) -> Tensor:
         """Action preferences ``[B, N, |A|]`` (π = softmax)."""
         return self.actor_head(self.actor_trunk(*self._check(obs)))
+
+    @torch.no_grad()
+    def mode(self, obs: dict[str, Tensor]) -> tuple[Tensor, dict[str, Any]]:
+        """The most probable action argmax_a π(a|o_i), and π passed on to the neighbours as A_j."""
+        probs = torch.softmax(self.logits(obs), dim=-1)
+        return probs.argmax(-1), {"action_distributions": probs}
 
     def forward(self, obs: dict[str, Tensor], action: Tensor | None = None) -> PolicyOutput:
         inputs = self._check(obs)

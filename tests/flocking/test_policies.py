@@ -538,3 +538,25 @@ def test_sampled_actions_follow_the_policy():
     mean, std = mlp.distribution_params(x)
     assert torch.allclose(out.action.mean(0), mean[0], atol=0.1)
     assert torch.allclose(out.action.std(0), std[0], atol=0.1)
+
+
+def test_mode_is_the_mean_and_the_argmax():
+    from flocking.config import FlockingConfig as _C
+    from flocking.env import FlockingEnv as _E
+    from flocking.policies import AttentionPolicy as _A
+    from flocking.policies import MLPPolicy as _M
+
+    cfg = _C(n_agents=4, n_obstacles=3)
+    torch.manual_seed(0)
+    mlp = _M.for_config(cfg)
+    obs, _ = _E(cfg, 2, seed=0).reset()
+    a, kw = mlp.mode(obs)
+    assert torch.equal(a, mlp.distribution_params(obs)[0]) and kw == {}
+    attn = _A.for_config(cfg)
+    env = _E(cfg, 2, reward="gibbs", seed=0)
+    obs, _ = env.reset()
+    a, kw = attn.mode(obs)
+    probs = torch.softmax(attn.logits(obs), -1)
+    assert torch.equal(a, probs.argmax(-1))
+    assert torch.allclose(kw["action_distributions"], probs)
+    env.step(a, **kw)  # a valid step
