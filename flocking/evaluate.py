@@ -73,6 +73,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--steps", type=int, default=None, help="steps per episode (default T = 500)")
     p.add_argument("--seed", type=int, default=EVALUATION_SEED)
     p.add_argument("--no-controllers", action="store_true")
+    p.add_argument(
+        "--deterministic", action="store_true", help="act with the mode (default: sample π)"
+    )
     p.add_argument("--record", default="30,50", help="configuration to record, or 'none'")
     p.add_argument("--record-steps", type=int, default=300)
     p.add_argument("--threads", type=int, default=None)
@@ -80,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     run = Path(args.run)
-    actor, desc = actor_for_run(run)
+    actor, desc = actor_for_run(run, deterministic=args.deterministic)
     train = desc["train"]
     configs = parse_configs(args.configs)
     if not train.get("shared", True):

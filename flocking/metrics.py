@@ -23,7 +23,7 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-__all__ = ["success_rate", "flocking_order"]
+__all__ = ["success_rate", "flocking_order", "neighbour_alignment"]
 
 
 def success_rate(collided: Tensor) -> Tensor:
@@ -112,15 +112,7 @@ def flocking_order(
         raise ValueError(f"isolated must be 'exclude' or 'zero', got {isolated!r}")
     if not bool(torch.isfinite(velocities).all()):
         raise ValueError("velocities contain NaN or infinite values")
-    v = velocities.float()
-    speed = torch.linalg.vector_norm(v, dim=-1, keepdim=True)
-    unit = torch.where(speed > eps, v / speed.clamp_min(eps), torch.zeros_like(v))
-    cos = unit @ unit.transpose(-1, -2)  # [E, T, N, N]
-    eye = torch.eye(N, dtype=torch.bool, device=v.device)
-    mask = neighbours & ~eye
-    count = mask.sum(-1)  # |N_i,t|
-    per_robot = (cos * mask).sum(-1) / count.clamp_min(1)  # [E, T, N]
-    has = count > 0
+    per_robot, has = neighbour_alignment(velocities.float(), neighbours, eps=eps)  # [E, T, N]
     if isolated == "zero":
         return per_robot.mean(dim=(-1, -2))
     n_has = has.sum(-1)  # robots with a neighbour, [E, T]
@@ -129,3 +121,24 @@ def flocking_order(
     n_steps = valid.sum(-1)
     out = (per_step * valid).sum(-1) / n_steps.clamp_min(1)
     return torch.where(n_steps > 0, out, torch.full_like(out, float("nan")))
+
+
+def neighbour_alignment(
+    velocities: Tensor, neighbours: Tensor, eps: float = 1e-8
+) -> tuple[Tensor, Tensor]:
+    """Each robot's mean heading agreement with its neighbours, the inner average of Def. 6.2::
+
+        c_i = 1/|N_i| Σ_{j ∈ N_i} (v_i · v_j) / (|v_i| |v_j|)
+
+    with a cosine of 0 where a robot is at rest (|v| <= eps). Shapes ``[..., N, 2]`` and
+    ``[..., N, N]`` (bool, the diagonal ignored); returns ``(c [..., N], has [..., N])`` where
+    ``has`` marks robots with at least one neighbour (c = 0 for the others). `flocking_order`
+    averages it; ``flocking.rewards.GibbsReward``'s alignment energy is built on it.
+    """
+    speed = torch.linalg.vector_norm(velocities, dim=-1, keepdim=True)
+    unit = torch.where(speed > eps, velocities / speed.clamp_min(eps), torch.zeros_like(velocities))
+    cos = unit @ unit.transpose(-1, -2)
+    N = velocities.shape[-2]
+    mask = neighbours & ~torch.eye(N, dtype=torch.bool, device=velocities.device)
+    count = mask.sum(-1)
+    return (cos * mask).sum(-1) / count.clamp_min(1).to(cos.dtype), count > 0

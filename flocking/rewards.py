@@ -48,6 +48,7 @@ from torch import Tensor
 
 from flocking.config import FlockingConfig
 from flocking.energies import GibbsCoefficients, local_energy_terms
+from flocking.metrics import neighbour_alignment
 
 __all__ = [
     "RewardInputs",
@@ -200,6 +201,11 @@ class GibbsReward(RewardScheme):
             (``RewardInputs.collided``, Definition 6.1's collisions). The report's energies price a
             contact only through the Morse walls, averaged over the neighbourhood; this names the
             event the success rate counts. Default 0: the report's scheme, without the term.
+        alignment_energy: ours, not the report's: ``ψ_a = alignment_energy · (1 − 1/|N_i| Σ_{j ∈ N_i}
+            cos(v_i, v_j))`` (term ``"psi_a"``, 0 without neighbours), the heading disagreement that
+            flocking order (Definition 6.2) averages; a robot at rest has no heading (cosine 0, as in
+            the metric). The report's ψ_k matches each velocity to v_c, whose 0.08 m/s leaves the
+            heading of a robot hovering at the target to noise. Default 0.
         form: ``"exp"`` (the report's r_i = exp(−E_i)) or ``"log"`` (ours: log r_i = −E_i). The log
             is a monotone map of each step's global reward, log r̂ = Σ_i log r_i = −Ê, so both share
             §5.2.4's per-step maximiser; but exp(−E) lies in (0, 1], so a contact can cost at most one
@@ -218,8 +224,12 @@ class GibbsReward(RewardScheme):
         coefficients: GibbsCoefficients | None = None,
         contact_energy: float = 0.0,
         form: str = "exp",
+        alignment_energy: float = 0.0,
     ) -> None:
         super().__init__(config)
+        if not (isinstance(alignment_energy, int | float) and 0 <= alignment_energy < math.inf):
+            raise ValueError(f"alignment_energy must be finite and >= 0, got {alignment_energy!r}")
+        self.alignment_energy = float(alignment_energy)
         if form not in ("exp", "log"):
             raise ValueError(f"form must be 'exp' or 'log', got {form!r}")
         self.form = form
@@ -255,6 +265,9 @@ class GibbsReward(RewardScheme):
         )
         if self.contact_energy:
             terms["psi_x"] = self.contact_energy * inputs.collided.to(inputs.positions.dtype)
+        if self.alignment_energy:
+            mean_cos, has = neighbour_alignment(inputs.velocities, inputs.neighbours)
+            terms["psi_a"] = self.alignment_energy * torch.where(has, 1.0 - mean_cos, 0.0)
         return terms
 
     def combine(self, terms: dict[str, Tensor]) -> Tensor:

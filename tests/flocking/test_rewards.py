@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 
@@ -228,3 +230,34 @@ def test_log_form_is_minus_the_energy_and_keeps_the_per_step_maximiser():
     assert torch.equal(r_exp.prod(-1).argsort(), r_log.sum(-1).argsort())
     with pytest.raises(ValueError, match="form"):
         GibbsReward(cfg, form="square")
+
+
+def test_alignment_energy_is_the_heading_disagreement_of_definition_6_2():
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    p = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [5.0, 5.0]]])
+    v = torch.tensor([[[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]]])  # robots 0, 1 at right angles
+    d = torch.cdist(p, p)
+    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
+    z = torch.zeros_like(p)
+    inp = RewardInputs(
+        p,
+        v,
+        torch.zeros(1, 2),
+        torch.zeros(1, 2),
+        z,
+        torch.full((1, 3, 12), 0.2),
+        d,
+        nb,
+        torch.zeros(1, 3, dtype=torch.bool),
+    )
+    _, terms = GibbsReward(cfg, alignment_energy=0.5)(inp)
+    assert torch.allclose(terms["psi_a"], torch.tensor([[0.5, 0.5, 0.0]]))  # 0.5 (1 - cos 90°)
+    v2 = torch.tensor([[[1.0, 0.0], [3.0, 0.0], [1.0, 1.0]]])
+    _, terms = GibbsReward(cfg, alignment_energy=0.5)(dataclasses.replace(inp, velocities=v2))
+    assert torch.allclose(terms["psi_a"], torch.zeros(1, 3))
+    # one code path with the metric: a step's order is the mean of 1 - psi_a / c_a over robots
+    from flocking.metrics import flocking_order
+
+    order = flocking_order(v.unsqueeze(1), nb.unsqueeze(1))
+    _, terms = GibbsReward(cfg, alignment_energy=1.0)(inp)
+    assert float(order) == pytest.approx(float(1 - terms["psi_a"][0, :2].mean()))
