@@ -36,7 +36,7 @@ from numbers import Real
 import torch
 from torch import Tensor
 
-from flocking.world import near_mask
+from flocking.geometry import near_mask
 
 __all__ = ["ray_directions", "lidar", "cast_rays"]
 

@@ -74,8 +74,9 @@ import torch
 from torch import Tensor
 
 from flocking.config import FlockingConfig
+from flocking.geometry import distances, near_mask, neighbourhoods
 
-__all__ = ["World", "Contacts", "near_mask", "pairwise_offsets"]
+__all__ = ["World", "Contacts", "near_mask"]  # near_mask: from flocking.geometry
 
 _EPS = 1e-9
 _FAR = 1e6  # where empty candidate slots point: farther than anything can reach
@@ -147,25 +148,6 @@ def _kw(world: World) -> dict:
 def _take(flat: Tensor, index: Tensor) -> Tensor:
     """``flat[index]`` for a 1-D ``flat`` (index_select is several times faster than indexing on CPU)."""
     return flat.index_select(0, index.reshape(-1)).view(index.shape)
-
-
-def near_mask(a: Tensor, b: Tensor, reach: Tensor | float) -> Tensor:
-    """A superset of ``|a_i − b_j| < reach`` as bool ``[E, N, M]``, for pruning only.
-
-    Uses |a|² + |b|² − 2 a·b (one batched matrix product, about twice as fast as differences on
-    CPU). Its float32 rounding error is about 1e-5 m² for coordinates within the arena, so 1e-4 is
-    added to reach²: a pair in reach is never missed; callers recompute kept pairs exactly.
-    """
-    aa = (a * a).sum(-1, keepdim=True)
-    bb = (b * b).sum(-1).unsqueeze(1)
-    d2 = torch.baddbmm(aa + bb, a, b.transpose(1, 2), alpha=-2.0)
-    return d2 < reach * reach + 1e-4
-
-
-def pairwise_offsets(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
-    """Offsets a_i − b_j and their norms: ``[E, N, 2], [E, M, 2] -> [E, N, M, 2], [E, N, M]``."""
-    d = a.unsqueeze(2) - b.unsqueeze(1)
-    return d, torch.sqrt((d * d).sum(-1))
 
 
 class Contacts:
@@ -270,10 +252,10 @@ class World:
         min_other = radius + placed_radius + cfg.spawn_clearance
         lower = torch.ones(count, count, dtype=torch.bool, device=self.device).tril(-1)  # j < i
         for _ in range(cfg.spawn_max_rounds):
-            _, dist = pairwise_offsets(pos, pos)  # [S, C, C]
+            dist = distances(pos)  # [S, C, C]
             conflict = ((dist < min_self) & lower).any(-1)  # body i clashes with some j < i
             if placed is not None and placed.shape[1] > 0:
-                _, d_o = pairwise_offsets(pos, placed)
+                d_o = distances(pos, placed)
                 conflict = conflict | (d_o < min_other).any(-1)
             if not bool(conflict.any()):
                 return pos
@@ -620,17 +602,16 @@ class World:
     def surface_gaps(self) -> tuple[Tensor, Tensor]:
         """Current surface gaps: robot–robot ``[E, N, N]`` (+inf on the diagonal), robot–obstacle ``[E, N, O]``."""
         cfg = self.config
-        _, d_rr = pairwise_offsets(self.positions, self.positions)
-        _, d_ro = pairwise_offsets(self.positions, self.obstacles)
+        d_rr = distances(self.positions)
+        d_ro = distances(self.positions, self.obstacles)
         gap_rr = (d_rr - 2 * cfg.agent_radius).masked_fill(self._eye, float("inf"))
         return gap_rr, d_ro - cfg.agent_radius - cfg.obstacle_radius
 
     def neighbours(self, interaction_range: float | None = None) -> Tensor:
-        """N_i = {j ≠ i : |p_i − p_j| < d_in} as a bool adjacency ``[E, N, N]`` (report §5.2.1).
+        """N_i = {j ≠ i : |p_ji| < d_in} as a bool adjacency ``[E, N, N]`` (report §5.2.1).
 
-        Row i holds robot i's neighbours; the ordered-pair edge set E = {(i, j) : j ∈ N_i} of
-        §5.2.2 is ``adjacency.nonzero()``. The relation is symmetric.
+        `flocking.geometry.neighbourhoods` of the current positions (d_in defaults to the
+        config's ``interaction_range``); the environment's ``info["neighbours"]`` is the same.
         """
         d_in = self.config.interaction_range if interaction_range is None else interaction_range
-        _, dist = pairwise_offsets(self.positions, self.positions)
-        return (dist < d_in) & ~self._eye
+        return neighbourhoods(distances(self.positions), d_in)
