@@ -83,6 +83,7 @@ from torch import Tensor
 
 from flocking.config import FlockingConfig
 from flocking.energies import GibbsCoefficients
+from flocking.geometry import distances, neighbourhoods
 from flocking.rewards import RewardInputs, RewardScheme, make_reward_scheme
 from flocking.sensors import lidar, ray_directions
 from flocking.world import World
@@ -123,6 +124,16 @@ class FlockingEnv:
         actions: str | None = None,
         observations: str | None = None,
     ) -> None:
+        if config is not None and not isinstance(config, FlockingConfig):
+            raise TypeError(
+                f"config must be a FlockingConfig (FlockingConfig(**d) from a dict d), got "
+                f"{type(config).__name__}"
+            )
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
+            raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int | np.integer)):
+            raise ValueError(f"seed must be an int or None, got {seed!r}")
+        n_envs = int(n_envs)
         self.config = config if config is not None else FlockingConfig()
         self.device = torch.device(device)
         self.n_envs = n_envs
@@ -131,7 +142,7 @@ class FlockingEnv:
         if seed is None:
             self.generator.seed()
         else:
-            self.generator.manual_seed(seed)
+            self.generator.manual_seed(int(seed))
         self.world = World(self.config, n_envs, self.device, self.generator)
         self.reward_scheme = make_reward_scheme(reward, self.config, coefficients)
         self.scheme = self.reward_scheme.name
@@ -155,7 +166,6 @@ class FlockingEnv:
         mags = torch.tensor(cfg.gibbs_magnitudes, device=self.device, dtype=torch.float32)
         self._discrete_table = (mags.view(-1, 1, 1) * dirs.unsqueeze(0)).reshape(-1, 2)  # [m·l, 2]
         self._prev_dist = self._initial_dist(n_envs)
-        self._eye = torch.eye(cfg.n_agents, dtype=torch.bool, device=self.device)
         self._lidar: Tensor | None = None
         self._ready = False
         self._build_spaces()
@@ -217,12 +227,8 @@ class FlockingEnv:
         )
 
     def _distances(self) -> tuple[Tensor, Tensor]:
-        p = self.world.positions
-        x, y = p[..., 0], p[..., 1]
-        dx, dy = x.unsqueeze(2) - x.unsqueeze(1), y.unsqueeze(2) - y.unsqueeze(1)
-        dist = torch.sqrt(dx * dx + dy * dy)  # d_ij, exact (R^d and N_i need it)
-        neighbours = (dist < self.config.interaction_range) & ~self._eye
-        return dist, neighbours
+        dist = distances(self.world.positions)  # d_ij = |p_ji|, exact (R^d and N_i need it)
+        return dist, neighbourhoods(dist, self.config.interaction_range)
 
     def _reward_inputs(
         self, accelerations: Tensor, collided: Tensor, dist: Tensor, nbrs: Tensor

@@ -70,6 +70,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -198,8 +199,11 @@ class World:
         generator: torch.Generator | None = None,
         dtype: torch.dtype = torch.float32,
     ) -> None:
-        if not isinstance(n_envs, int) or n_envs < 1:
+        if not isinstance(config, FlockingConfig):
+            raise TypeError(f"config must be a FlockingConfig, got {type(config).__name__}")
+        if isinstance(n_envs, bool) or not isinstance(n_envs, int | np.integer) or n_envs < 1:
             raise ValueError(f"n_envs must be an int >= 1, got {n_envs!r}")
+        n_envs = int(n_envs)
         self.config = config
         self.n_envs = n_envs
         self.device = torch.device(device)

@@ -290,3 +290,30 @@ def test_interface_can_be_chosen_apart_from_the_scheme():
         FlockingEnv(CFG, 1, actions="joystick")
     with pytest.raises(ValueError, match="observations must be one of"):
         FlockingEnv(CFG, 1, observations="pixels")
+
+
+@pytest.mark.parametrize(
+    "kwargs, error, match",
+    [
+        ({"n_envs": True}, ValueError, "n_envs must be an int >= 1, got True"),
+        ({"n_envs": 0}, ValueError, "n_envs must be an int >= 1"),
+        ({"n_envs": 2.0}, ValueError, "n_envs must be an int >= 1"),
+        ({"config": {"n_agents": 3}}, TypeError, r"config must be a FlockingConfig \(Flocking"),
+        ({"seed": 1.5}, ValueError, "seed must be an int or None, got 1.5"),
+        ({"seed": True}, ValueError, "seed must be an int or None"),
+    ],
+)
+def test_constructor_refuses_bad_arguments(kwargs, error, match):
+    """n_envs=True failed inside torch.zeros, a dict config with AttributeError, seed=1.5 inside
+    the generator (issue 8 §4)."""
+    with pytest.raises(error, match=match):
+        FlockingEnv(**kwargs)
+
+
+def test_constructor_accepts_numpy_integers():
+    env = FlockingEnv(
+        FlockingConfig(n_agents=2, n_obstacles=0), n_envs=np.int64(2), seed=np.int64(3)
+    )
+    assert env.n_envs == 2 and isinstance(env.n_envs, int)
+    obs, _ = env.reset()
+    assert obs.shape[0] == 2

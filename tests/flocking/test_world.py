@@ -392,3 +392,14 @@ def test_overlapping_an_obstacle_the_robot_takes_the_whole_push():
     w.step(torch.zeros(1, 1, 2, dtype=torch.float64))
     assert torch.allclose(w.positions[0, 0], torch.tensor([0.15, 0.0], dtype=torch.float64))
     assert torch.equal(w.obstacles, torch.zeros(1, 1, 2, dtype=torch.float64))
+
+
+def test_world_refuses_bad_arguments():
+    cfg = FlockingConfig(n_agents=2, n_obstacles=0)
+    with pytest.raises(ValueError, match="n_envs must be an int >= 1, got True"):
+        World(cfg, True)
+    with pytest.raises(TypeError, match="config must be a FlockingConfig, got dict"):
+        World({"n_agents": 2}, 1)
+    w = World(cfg, 1)
+    with pytest.raises(TypeError, match="accelerations must be a torch.Tensor, got list"):
+        w.step([[[0.0, 0.0], [0.0, 0.0]]])
