@@ -37,6 +37,8 @@ from typing import TYPE_CHECKING, Protocol
 import torch
 from torch import Tensor
 
+from flocking.geometry import offsets, relative
+
 if TYPE_CHECKING:
     from flocking.config import FlockingConfig
 
@@ -84,12 +86,6 @@ def _check(positions, velocities, obstacles, target_position, target_velocity) -
         raise ValueError(
             f"velocities {tuple(velocities.shape)} != positions {tuple(positions.shape)}"
         )
-
-
-def _offsets(a: Tensor, b: Tensor) -> tuple[Tensor, Tensor]:
-    """``b_j - a_i`` as ``[E, N, M, 2]`` and its norm ``[E, N, M]``."""
-    d = b.unsqueeze(1) - a.unsqueeze(2)
-    return d, torch.sqrt((d * d).sum(-1))
 
 
 # --------------------------------------------------------------------------------------------------
@@ -212,8 +208,8 @@ class OlfatiSaber:
     def alpha(self, positions: Tensor, velocities: Tensor) -> Tensor:
         """``u^alpha``: spacing (gradient of the pairwise potential) plus velocity consensus."""
         q, v = positions / self.unit, velocities / self.unit
-        p_ji, dist = _offsets(q, q)  # [e, i, j] = q_j - q_i
-        v_ji = v.unsqueeze(1) - v.unsqueeze(2)
+        p_ji, dist = offsets(q, q)  # [e, i, j] = q_j - q_i
+        v_ji = relative(v)  # v_j - v_i
         eye = torch.eye(q.shape[1], dtype=torch.bool, device=q.device)
         near = (dist < self.r / self.unit) & ~eye
         r_a = self._sn(self.r / self.unit)
@@ -231,7 +227,7 @@ class OlfatiSaber:
         if obstacles.shape[1] == 0:
             return torch.zeros_like(positions)
         q, v, y = positions / self.unit, velocities / self.unit, obstacles / self.unit
-        y_q, dist = _offsets(q, y)  # y_k - q_i, [E, N, O, 2]
+        y_q, dist = offsets(q, y)  # y_k - q_i, [E, N, O, 2]
         dist = dist.clamp_min(1e-9)
         away = -y_q / dist.unsqueeze(-1)  # a = (q_i - y_k) / |q_i - y_k|
         mu = (self.obstacle_radius / self.unit / dist).clamp_max(1.0)
@@ -348,7 +344,7 @@ class Reynolds:
     ) -> dict[str, Tensor]:
         """Each rule's unweighted steering ``[E, N, 2]``: separation, alignment, cohesion, seeking,
         avoidance."""
-        p_ji, dist = _offsets(positions, positions)  # p_j - p_i
+        p_ji, dist = offsets(positions, positions)  # p_j - p_i
         eye = torch.eye(positions.shape[1], dtype=torch.bool, device=positions.device)
         near = (dist < self.radius) & ~eye
         count = near.sum(-1, keepdim=True)
@@ -370,7 +366,7 @@ class Reynolds:
             - velocities
         )
         if obstacles.shape[1]:
-            y_p, d_o = _offsets(positions, obstacles)
+            y_p, d_o = offsets(positions, obstacles)
             gap = (d_o - self.agent_radius - self.obstacle_radius).clamp_min(1e-3)
             inside = gap < self.obstacle_range
             force = torch.where(inside, 1 / gap - 1 / self.obstacle_range, torch.zeros_like(gap))
