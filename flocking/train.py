@@ -189,11 +189,14 @@ TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.1, delta_c=
 #   touching robots cost less than two far apart; here contact (d = 0.1) costs 0.73 above the plateau
 #   and the well sits at 0.3 m, the spacing of a flock packed around its target.
 # - c_o1 0.05 -> 0.3, c_o2 10 -> 20: touching an obstacle costs 12, one gap of 0.05 m costs 0.9.
-# - contact energy 5 (GibbsReward(contact_energy=...)): every contact, the event Def. 6.1 counts.
+# - contact energy 20 (GibbsReward(contact_energy=...)): every contact, the event Def. 6.1 counts
+#   (with 5, robot-robot contacts stayed at about one step per robot and episode).
+# - alignment energy 0.1 (GibbsReward(alignment_energy=...)): heading disagreement with neighbours.
 # - reward log r_i = -E_i (GibbsReward(form="log")): exp(-E) in (0, 1] caps what a contact can cost
 #   at one step's reward (about 0.7); the log keeps the energies' scale (first try: success ~0.45).
 TUNED_GIBBS = GibbsCoefficients(d_r=0.3, c_p1=0.05, c_p2=8.0, c_o1=0.3, c_o2=20.0)
-TUNED_CONTACT_ENERGY = 5.0
+TUNED_CONTACT_ENERGY = 20.0
+TUNED_ALIGNMENT_ENERGY = 0.1
 TUNED_FORM = "log"
 
 
@@ -309,7 +312,11 @@ def make_reward(cfg: TrainConfig, flock: FlockingConfig) -> RewardScheme:
     if cfg.coefficients == "report":
         return GibbsReward(flock, cfg.gibbs_coefficients())
     return GibbsReward(
-        flock, cfg.gibbs_coefficients(), contact_energy=TUNED_CONTACT_ENERGY, form=TUNED_FORM
+        flock,
+        cfg.gibbs_coefficients(),
+        contact_energy=TUNED_CONTACT_ENERGY,
+        alignment_energy=TUNED_ALIGNMENT_ENERGY,
+        form=TUNED_FORM,
     )
 
 
@@ -342,6 +349,7 @@ def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any
         "gibbs_coefficients": None if coeffs is None else dataclasses.asdict(coeffs),
         "contact_energy": getattr(make_reward(cfg, flock), "contact_energy", None),
         "reward_form": getattr(make_reward(cfg, flock), "form", None),
+        "alignment_energy": getattr(make_reward(cfg, flock), "alignment_energy", None),
         "ppo": dataclasses.asdict(cfg.ppo_config()),
         "policy": policy.policy_config(),  # type: ignore[operator]
     }
