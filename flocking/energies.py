@@ -62,7 +62,10 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
+from flocking.geometry import relative
+
 __all__ = [
+    "EnergyInputs",
     "GibbsCoefficients",
     "approximate_pairwise_energy",
     "collision_aversion",
@@ -162,6 +165,27 @@ class GibbsCoefficients:
                 raise ValueError(
                     f"GibbsCoefficients.{f.name} must be non-negative (energies penalise), got {value!r}"
                 )
+
+
+@dataclass(frozen=True)
+class EnergyInputs:
+    """What the local energies read at one step (Section 5.2.2's observations), one object.
+
+    Tensors are batched ``[n_envs, n_agents, ...]`` (see `local_rewards` for every field's shape);
+    the last three fields say how to read the LIDAR. ``flocking.rewards.GibbsReward`` builds one
+    from the environment's ``RewardInputs``.
+    """
+
+    positions: Tensor
+    velocities: Tensor
+    target_position: Tensor
+    target_velocity: Tensor
+    actions: Tensor
+    lidar: Tensor
+    neighbours: Tensor | None = None
+    lidar_range: float = 0.2
+    ray_angles: Tensor | None = None
+    ray_start: float = 0.0
 
 
 # --------------------------------------------------------------------------------------------------
@@ -286,8 +310,8 @@ def pairwise_energy(
     """
     _check_vectors("positions", positions)
     _check_vectors("velocities", velocities, positions)
-    p_ji = positions.unsqueeze(1) - positions.unsqueeze(2)  # [e, i, j] = p_j - p_i
-    v_ji = velocities.unsqueeze(1) - velocities.unsqueeze(2)
+    p_ji = relative(positions)  # [e, i, j] = p_j - p_i
+    v_ji = relative(velocities)
     distances = torch.sqrt(_safe_sq_norm(p_ji))
     psi = position_alignment(distances, coefficients) + velocity_alignment(p_ji, v_ji, coefficients)
     eye = torch.eye(positions.shape[1], dtype=torch.bool, device=positions.device)
@@ -462,58 +486,32 @@ def collision_aversion(
     return psi
 
 
-def unary_energy(
-    positions: Tensor,
-    velocities: Tensor,
-    target_position: Tensor,
-    target_velocity: Tensor,
-    actions: Tensor,
-    lidar: Tensor,
-    coefficients: GibbsCoefficients,
-    *,
-    lidar_range: float = 0.2,
-    ray_angles: Tensor | None = None,
-    ray_start: float = 0.0,
-) -> Tensor:
-    """The total unary energy ``psi_u = psi_t + psi_k + psi_c + psi_o + psi_b``, ``[n_envs, n_agents]``."""
-    terms = _unary_terms(
-        positions,
-        velocities,
-        target_position,
-        target_velocity,
-        actions,
-        lidar,
-        coefficients,
-        lidar_range,
-        ray_angles,
-        ray_start,
+def unary_energy(inputs: EnergyInputs, coefficients: GibbsCoefficients | None = None) -> Tensor:
+    """The total unary energy ``psi_u = psi_t + psi_k + psi_c + psi_o + psi_b``, ``[n_envs, n_agents]``.
+
+    ``inputs.neighbours`` is not needed (None is fine): the unary terms are each robot's own.
+    """
+    k = GibbsCoefficients() if coefficients is None else coefficients
+    return sum(_unary_terms(inputs, k).values())
+
+
+def _unary_terms(inputs: EnergyInputs, k: GibbsCoefficients) -> dict[str, Tensor]:
+    if not isinstance(inputs, EnergyInputs):
+        raise TypeError(f"inputs must be an EnergyInputs, got {type(inputs).__name__}")
+    p, v, a, lidar = inputs.positions, inputs.velocities, inputs.actions, inputs.lidar
+    _check_vectors("positions", p)
+    _check_vectors("velocities", v, p)
+    _check_vectors("actions", a, p)
+    _check_lidar(lidar, p)
+    offsets, visible = nearest_obstacle(
+        lidar, inputs.lidar_range, inputs.ray_angles, inputs.ray_start
     )
-    return sum(terms.values())
-
-
-def _unary_terms(
-    positions: Tensor,
-    velocities: Tensor,
-    target_position: Tensor,
-    target_velocity: Tensor,
-    actions: Tensor,
-    lidar: Tensor,
-    coefficients: GibbsCoefficients,
-    lidar_range: float,
-    ray_angles: Tensor | None,
-    ray_start: float,
-) -> dict[str, Tensor]:
-    _check_vectors("positions", positions)
-    _check_vectors("velocities", velocities, positions)
-    _check_vectors("actions", actions, positions)
-    _check_lidar(lidar, positions)
-    offsets, visible = nearest_obstacle(lidar, lidar_range, ray_angles, ray_start)
     return {
-        "psi_t": position_tracking(positions, target_position, coefficients),
-        "psi_k": motion_smoothness(velocities, target_velocity, coefficients),
-        "psi_c": control(actions, coefficients),
-        "psi_o": obstacle_avoidance(lidar, coefficients),
-        "psi_b": collision_aversion(velocities, offsets, coefficients, visible),
+        "psi_t": position_tracking(p, inputs.target_position, k),
+        "psi_k": motion_smoothness(v, inputs.target_velocity, k),
+        "psi_c": control(a, k),
+        "psi_o": obstacle_avoidance(lidar, k),
+        "psi_b": collision_aversion(v, offsets, k, visible),
     }
 
 
@@ -522,18 +520,7 @@ def _unary_terms(
 
 
 def local_energy_terms(
-    positions: Tensor,
-    velocities: Tensor,
-    target_position: Tensor,
-    target_velocity: Tensor,
-    actions: Tensor,
-    lidar: Tensor,
-    neighbours: Tensor,
-    coefficients: GibbsCoefficients | None = None,
-    *,
-    lidar_range: float = 0.2,
-    ray_angles: Tensor | None = None,
-    ray_start: float = 0.0,
+    inputs: EnergyInputs, coefficients: GibbsCoefficients | None = None
 ) -> dict[str, Tensor]:
     """Each term of each robot's local energy, ``{name: [n_envs, n_agents]}``, for logging.
 
@@ -542,21 +529,13 @@ def local_energy_terms(
     :func:`local_rewards`.
     """
     k = GibbsCoefficients() if coefficients is None else coefficients
-    terms = _unary_terms(
-        positions,
-        velocities,
-        target_position,
-        target_velocity,
-        actions,
-        lidar,
-        k,
-        lidar_range,
-        ray_angles,
-        ray_start,
-    )
+    terms = _unary_terms(inputs, k)
+    positions, velocities, neighbours = inputs.positions, inputs.velocities, inputs.neighbours
+    if neighbours is None:
+        raise ValueError("inputs.neighbours is needed for the pairwise terms")
     _check_neighbours(neighbours, positions)
-    p_ji = positions.unsqueeze(1) - positions.unsqueeze(2)
-    v_ji = velocities.unsqueeze(1) - velocities.unsqueeze(2)
+    p_ji = relative(positions)  # [e, i, j] = p_j - p_i
+    v_ji = relative(velocities)
     count = neighbours.sum(-1).clamp_min(1).to(positions.dtype)
     zero = torch.zeros((), dtype=positions.dtype, device=positions.device)
     psi_d = position_alignment(torch.sqrt(_safe_sq_norm(p_ji)), k)
@@ -566,24 +545,13 @@ def local_energy_terms(
     return terms
 
 
-def local_rewards(
-    positions: Tensor,
-    velocities: Tensor,
-    target_position: Tensor,
-    target_velocity: Tensor,
-    actions: Tensor,
-    lidar: Tensor,
-    neighbours: Tensor,
-    coefficients: GibbsCoefficients | None = None,
-    *,
-    lidar_range: float = 0.2,
-    ray_angles: Tensor | None = None,
-    ray_start: float = 0.0,
-) -> Tensor:
+def local_rewards(inputs: EnergyInputs, coefficients: GibbsCoefficients | None = None) -> Tensor:
     """The local rewards of Section 5.2.4, ``r_i = exp(-psi_u(o_i, a_i) - 1/|N_i| sum_j psi_p)``.
 
+    ``inputs`` is an `EnergyInputs`; ``coefficients`` defaults to ``GibbsCoefficients()``.
+
     ==================  ===============================  ============================================
-    argument            shape                            meaning
+    inputs field        shape                            meaning
     ==================  ===============================  ============================================
     positions           [n_envs, n_agents, 2]            p_i
     velocities          [n_envs, n_agents, 2]            v_i
@@ -592,7 +560,6 @@ def local_rewards(
     actions             [n_envs, n_agents, 2]            a_i, the acceleration vectors chosen
     lidar               [n_envs, n_agents, n_rays]       obstacle-only LIDAR returns d_ik
     neighbours          [n_envs, n_agents, n_agents]     bool, [e, i, j] iff j in N_i (no self)
-    coefficients        GibbsCoefficients                defaults: ``GibbsCoefficients()``
     lidar_range         float                            a return this long means "no hit"
     ray_angles          [n_rays] or None                 ray k's angle; default 2 pi k / n_rays
     ray_start           float                            rays' start from the centre (see module)
@@ -606,24 +573,12 @@ def local_rewards(
     >>> zeros = torch.zeros(1, 3, 2)
     >>> near = torch.tensor([[[False, True, False], [True, False, False], [False, False, False]]])
     >>> lidar = torch.full((1, 3, 12), 0.2)
-    >>> r = local_rewards(p, zeros, p[:, 0], torch.zeros(1, 2), zeros, lidar, near)
+    >>> r = local_rewards(EnergyInputs(p, zeros, p[:, 0], torch.zeros(1, 2), zeros, lidar, near))
     >>> k = GibbsCoefficients()
     >>> abs(float(r[0, 0]) - math.exp(k.c_t1 * k.c_t2 + k.c_p1)) < 1e-6  # on target, d_r from 1
     True
     >>> abs(float(r[0, 2]) - math.exp(-k.c_t1 * (math.hypot(5, 5) - k.c_t2))) < 1e-6  # isolated
     True
     """
-    terms = local_energy_terms(
-        positions,
-        velocities,
-        target_position,
-        target_velocity,
-        actions,
-        lidar,
-        neighbours,
-        coefficients,
-        lidar_range=lidar_range,
-        ray_angles=ray_angles,
-        ray_start=ray_start,
-    )
+    terms = local_energy_terms(inputs, coefficients)
     return torch.exp(-sum(terms.values()))

@@ -47,7 +47,7 @@ import torch
 from torch import Tensor
 
 from flocking.config import FlockingConfig
-from flocking.energies import GibbsCoefficients, local_energy_terms
+from flocking.energies import EnergyInputs, GibbsCoefficients, local_energy_terms
 from flocking.metrics import neighbour_alignment
 
 __all__ = [
@@ -248,7 +248,7 @@ class GibbsReward(RewardScheme):
 
     def terms(self, inputs: RewardInputs) -> dict[str, Tensor]:
         cfg = self.config
-        terms = local_energy_terms(
+        energy_inputs = EnergyInputs(
             inputs.positions,
             inputs.velocities,
             inputs.target_position,
@@ -256,13 +256,13 @@ class GibbsReward(RewardScheme):
             inputs.accelerations,
             inputs.lidar,
             inputs.neighbours,
-            self.coefficients,
             lidar_range=cfg.lidar_range,
             ray_angles=self._angles.to(
                 device=inputs.positions.device, dtype=inputs.positions.dtype
             ),
             ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
         )
+        terms = local_energy_terms(energy_inputs, self.coefficients)
         if self.contact_energy:
             terms["psi_x"] = self.contact_energy * inputs.collided.to(inputs.positions.dtype)
         if self.alignment_energy:

@@ -11,6 +11,7 @@ from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 from flocking.energies import (
+    EnergyInputs,
     GibbsCoefficients,
     approximate_pairwise_energy,
     collision_aversion,
@@ -324,7 +325,7 @@ def test_local_terms_and_energies_match_the_oracle(seed, ray_start):
     p, v, pc, vc, a, lidar, nb = random_flock(seed)
     assert nb.any()
     kw = {"lidar_range": LIDAR_RANGE, "ray_start": ray_start}
-    terms = local_energy_terms(p, v, pc, vc, a, lidar, nb, k, **kw)
+    terms = local_energy_terms(EnergyInputs(p, v, pc, vc, a, lidar, nb, **kw), k)
     lists = (x.tolist() for x in (p, v, pc, vc, a, lidar, nb))
     want, e_p, e_hat = oracle_energies(*lists, k, ray_start=ray_start)
     for name, got in terms.items():
@@ -339,9 +340,9 @@ def test_local_terms_and_energies_match_the_oracle(seed, ray_start):
         approximate_pairwise_energy(p, v, nb, k), torch.tensor(e_hat, dtype=F64), rtol=1e-10, atol=0
     )
     total = sum(terms.values())
-    r = local_rewards(p, v, pc, vc, a, lidar, nb, k, **kw)
+    r = local_rewards(EnergyInputs(p, v, pc, vc, a, lidar, nb, **kw), k)
     torch.testing.assert_close(r, torch.exp(-total))
-    psi_u = unary_energy(p, v, pc, vc, a, lidar, k, **kw)
+    psi_u = unary_energy(EnergyInputs(p, v, pc, vc, a, lidar, **kw), k)
     pair = local_pairwise_energy(p, v, nb, k)
     torch.testing.assert_close(psi_u + pair, total)
     # Section 5.2.4: prod_i r_i = exp(-E_u - Ê_p)
@@ -414,15 +415,15 @@ def test_local_rewards_with_isolated_robots():
     k = GibbsCoefficients()
     p, v, pc, vc, a, lidar, _ = random_flock(7, n_envs=2, n=5)
     alone = torch.zeros(2, 5, 5, dtype=torch.bool)
-    r = local_rewards(p, v, pc, vc, a, lidar, alone, k)
-    psi_u = unary_energy(p, v, pc, vc, a, lidar, k)
+    r = local_rewards(EnergyInputs(p, v, pc, vc, a, lidar, alone), k)
+    psi_u = unary_energy(EnergyInputs(p, v, pc, vc, a, lidar), k)
     torch.testing.assert_close(r, torch.exp(-psi_u))
     assert (normalised_pairwise_energy(p, v, alone, k) == 0).all()
     assert (approximate_pairwise_energy(p, v, alone, k) == 0).all()
     # one pair of neighbours: only those two robots' rewards change, by their pair's energy
     pair = alone.clone()
     pair[1, 2, 4] = pair[1, 4, 2] = True
-    r2 = local_rewards(p, v, pc, vc, a, lidar, pair, k)
+    r2 = local_rewards(EnergyInputs(p, v, pc, vc, a, lidar, pair), k)
     changed = (r2 != r).nonzero().tolist()
     assert changed == [[1, 2], [1, 4]]
     psi_24 = pairwise_energy(p, v, k)[1, 2, 4]
@@ -432,12 +433,12 @@ def test_local_rewards_with_isolated_robots():
 def test_batches_are_independent_and_follow_dtype():
     k = GibbsCoefficients()
     p, v, pc, vc, a, lidar, nb = random_flock(3, n_envs=4, n=6)
-    whole = local_rewards(p, v, pc, vc, a, lidar, nb, k)
+    whole = local_rewards(EnergyInputs(p, v, pc, vc, a, lidar, nb), k)
     for e in range(4):
         s = slice(e, e + 1)
-        one = local_rewards(p[s], v[s], pc[s], vc[s], a[s], lidar[s], nb[s], k)
+        one = local_rewards(EnergyInputs(p[s], v[s], pc[s], vc[s], a[s], lidar[s], nb[s]), k)
         torch.testing.assert_close(one, whole[s])
-    f32 = local_rewards(*(x.float() for x in (p, v, pc, vc, a, lidar)), nb, k)
+    f32 = local_rewards(EnergyInputs(*(x.float() for x in (p, v, pc, vc, a, lidar)), nb), k)
     assert f32.dtype == torch.float32 and f32.device == p.device
     torch.testing.assert_close(f32, whole.float(), rtol=1e-5, atol=1e-6)
     assert whole.dtype == F64 and (whole > 0).all()
@@ -449,7 +450,7 @@ def test_bad_input_is_refused():
     self_edge = nb.clone()
     self_edge[0, 1, 1] = True
     with pytest.raises(ValueError, match="self-edge"):
-        local_rewards(p, v, pc, vc, a, lidar, self_edge, k)
+        local_rewards(EnergyInputs(p, v, pc, vc, a, lidar, self_edge), k)
     with pytest.raises(ValueError, match="bool"):
         normalised_pairwise_energy(p, v, nb.double(), k)
     with pytest.raises(ValueError, match=r"\[n_envs, n_agents, 2\]"):
@@ -459,7 +460,7 @@ def test_bad_input_is_refused():
     with pytest.raises(ValueError, match="target_position"):
         position_tracking(p, torch.zeros(2, 2, dtype=F64), k)
     with pytest.raises(ValueError, match="lidar"):
-        local_rewards(p, v, pc, vc, a, lidar[:, :2], nb, k)
+        local_rewards(EnergyInputs(p, v, pc, vc, a, lidar[:, :2], nb), k)
     with pytest.raises(ValueError, match="ray_angles"):
         nearest_obstacle(lidar, 0.2, torch.zeros(5))
     with pytest.raises(ValueError, match="c_v must be non-negative"):
@@ -468,3 +469,17 @@ def test_bad_input_is_refused():
         GibbsCoefficients(c_p1=float("nan"))
     with pytest.raises(ValueError, match="c_p2 must be positive"):
         GibbsCoefficients(c_p2=0.0)
+
+
+def test_one_inputs_object():
+    """The four local-energy functions take one EnergyInputs (not 11 arguments each)."""
+    p, v, pc, vc, a, lidar, nb = random_flock(0, n_envs=1, n=3)
+    inputs = EnergyInputs(p, v, pc, vc, a, lidar, nb)
+    terms = local_energy_terms(inputs)
+    assert torch.equal(local_rewards(inputs), torch.exp(-sum(terms.values())))
+    unary = sum(terms[k] for k in ("psi_t", "psi_k", "psi_c", "psi_o", "psi_b"))
+    torch.testing.assert_close(unary_energy(inputs), unary)
+    with pytest.raises(TypeError, match="inputs must be an EnergyInputs, got Tensor"):
+        local_rewards(p, v)
+    with pytest.raises(ValueError, match="neighbours is needed"):
+        local_rewards(EnergyInputs(p, v, pc, vc, a, lidar))

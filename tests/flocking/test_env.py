@@ -175,14 +175,16 @@ def test_gibbs_observation_matches_loop_and_reward_matches_energies():
     acc = env._discrete_table[act.clamp_max(35)]  # recompute what the step applied
     acc = torch.where((act == 36).unsqueeze(-1), -v0, acc)
     want = energies.local_rewards(
-        p,
-        v,
-        info["target_position"],
-        info["target_velocity"],
-        torch.where((act == 37).unsqueeze(-1), torch.zeros(2, 2).unsqueeze(1) - v0, acc),
-        obs["lidar"],
-        info["neighbours"],
-        ray_start=cfg.agent_radius,
+        energies.EnergyInputs(
+            p,
+            v,
+            info["target_position"],
+            info["target_velocity"],
+            torch.where((act == 37).unsqueeze(-1), torch.zeros(2, 2).unsqueeze(1) - v0, acc),
+            obs["lidar"],
+            info["neighbours"],
+            ray_start=cfg.agent_radius,
+        )
     )
     assert torch.allclose(rew, want)
     del p0

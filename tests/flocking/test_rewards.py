@@ -143,7 +143,9 @@ def test_gibbs_reward_is_exp_of_minus_its_terms():
     rewards, terms = GibbsReward(cfg)(inp)
     assert set(terms) == {"psi_t", "psi_k", "psi_c", "psi_o", "psi_b", "psi_d", "psi_v"}
     want = energies.local_rewards(
-        p, z, torch.zeros(1, 2), torch.zeros(1, 2), z, torch.full((1, 3, 12), 0.2), nb
+        energies.EnergyInputs(
+            p, z, torch.zeros(1, 2), torch.zeros(1, 2), z, torch.full((1, 3, 12), 0.2), nb
+        )
     )
     assert torch.allclose(rewards, want)
     assert torch.allclose(rewards, torch.exp(-sum(terms.values())))
