@@ -15,7 +15,7 @@ import argparse
 
 import torch
 
-from book.common import Checks
+from book.common import Checks, runs_dir
 from flocking.config import REPORT_CONFIGURATIONS
 from flocking.evaluation import EVALUATION_SEED, REPORT_TABLES, evaluate_controllers, format_table
 from flocking.metrics import flocking_order, success_rate
@@ -68,16 +68,55 @@ def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> No
     book.show("lowest success rate of a classical controller", worst)
 
 
+def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds: bool) -> None:
+    """Our learned rows, evaluated now from the checkpoints shipped in results/."""
+    from dataclasses import replace
+
+    from flocking.config import FlockingConfig
+    from flocking.evaluate import actor_for_run
+    from flocking.render import record_episode
+    from flocking.tables import METHODS, RESULTS, evaluate_runs
+
+    book.section(
+        f"Our learned methods, from the shipped checkpoints in results/ ({episodes} episode(s) each)"
+    )
+    methods = METHODS if all_seeds else tuple(replace(m, seeds=m.seeds[:1]) for m in METHODS)
+    missing = [
+        m.run_name(s) for m in methods for s in m.seeds if not (RESULTS / m.run_name(s)).exists()
+    ]
+    if missing:
+        print(f"no shipped checkpoints for {missing}: run python -m flocking.tables --train --ship")
+        return
+    rows, notes = evaluate_runs(methods, RESULTS, episodes=episodes, seed=seed, steps=steps)
+    print(format_table(rows, notes=notes))
+    if not all_seeds:
+        print("(first training seed of each method; --all-seeds pools every shipped seed)")
+    best = max(r.success_mean for r in rows if r.method.startswith("PPO-AA (ours, tuned)"))
+    book.show("best success rate of our PPO-AA on a configuration", best)
+    run = RESULTS / METHODS[3].run_name(METHODS[3].seeds[0])
+    actor, _ = actor_for_run(run, deterministic=True)
+    path = record_episode(
+        runs_dir() / "chapter6_flock.rrd",
+        actor,
+        FlockingConfig(n_agents=30, n_obstacles=50),
+        steps=min(steps or 300, 300),
+        seed=seed,
+    )
+    print(f"recording of our PPO-AA with 30 robots among 50 obstacles: {path}")
+
+
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2, help="episodes per configuration")
     parser.add_argument("--steps", type=int, default=None, help="steps per episode (default T)")
     parser.add_argument("--seed", type=int, default=EVALUATION_SEED)
+    parser.add_argument("--all-seeds", action="store_true", help="every shipped training seed")
     args = parser.parse_args(argv)
     book = Checks("Chapter 6")
     definitions(book)
     table_6_2_reading(book)
     controllers(book, args.episodes, args.steps, args.seed)
+    learned(book, args.episodes, args.steps, args.seed, args.all_seeds)
     print()
     book.summary()
     return book

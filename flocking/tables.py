@@ -13,7 +13,9 @@ the checkpoints shipped in ``results/`` (each directory holds ``policy.pt``, ``r
 ``metrics.csv`` and ``command.txt``, the exact command that produced it); ``--train`` regenerates
 them all from scratch into ``--runs`` first. A shared policy is trained on one configuration
 (`TRAIN_CONFIGURATION`) and evaluated on all seven (it drives flocks of any size). Every row meets
-the same evaluation episodes (``flocking.evaluation.EVALUATION_SEED``, never used in training).
+the same evaluation episodes (``flocking.evaluation.EVALUATION_SEED``, never used in training);
+learned policies act with their mode (the Gaussian's mean, the categorical's argmax), as
+evaluation in Stable-Baselines3 and CleanRL does.
 
 The training jobs (method × seed) are independent: ``--workers N`` runs them as Ray tasks on a local
 Ray instance (``--address`` joins an existing cluster); without ``--workers`` they run one after
@@ -39,7 +41,6 @@ from flocking.evaluation import (
     EVALUATION_SEED,
     EpisodeMetrics,
     Evaluation,
-    PolicyActor,
     evaluate_controllers,
     format_table,
     rollout,
@@ -145,15 +146,12 @@ def _evaluate_job(
     seed: int,
     steps: int | None = None,
 ) -> dict[str, Any]:
-    """Evaluate one run's policy on each configuration; plain lists, so Ray can return it."""
-    from flocking.train import load_policy
-
+    """Evaluate one run's policy (acting with its mode) on each configuration; plain lists, so Ray
+    can return it."""
     torch.set_num_threads(1)
-    policy, desc = load_policy(run)
-    train = desc["train"]
-    actions = "discrete" if train["policy"] == "attention" else "continuous"
-    observations = "neighbourhood" if train["policy"] == "attention" else "vector"
-    actor = PolicyActor(policy, actions, observations, reward=train["scheme"])
+    from flocking.evaluate import actor_for_run
+
+    actor, _ = actor_for_run(run, deterministic=True)
     base = FlockingConfig()
     out = {}
     for n, o in configurations:

@@ -194,7 +194,7 @@ TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.1, delta_c=
 # - alignment energy 0.1 (GibbsReward(alignment_energy=...)): heading disagreement with neighbours.
 # - reward log r_i = -E_i (GibbsReward(form="log")): exp(-E) in (0, 1] caps what a contact can cost
 #   at one step's reward (about 0.7); the log keeps the energies' scale (first try: success ~0.45).
-TUNED_GIBBS = GibbsCoefficients(d_r=0.3, c_p1=0.05, c_p2=8.0, c_o1=0.3, c_o2=20.0)
+TUNED_GIBBS = GibbsCoefficients(d_r=0.3, c_p1=0.05, c_p2=8.0, c_t1=0.2, c_o1=0.3, c_o2=20.0)
 TUNED_CONTACT_ENERGY = 20.0
 TUNED_ALIGNMENT_ENERGY = 0.1
 TUNED_FORM = "log"

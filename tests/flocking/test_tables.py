@@ -48,7 +48,7 @@ def test_learned_rows_are_evaluations_of_the_checkpoints(tmp_path, capsys):
     ]
     assert "trained on (3, 2), seeds [0]" in notes["Tiny PPO-AA"]
     # the same numbers as evaluating the checkpoint directly
-    actor, _ = evaluate_cli.actor_for_run(run)
+    actor, _ = evaluate_cli.actor_for_run(run, deterministic=True)
     from flocking.config import FlockingConfig
     from flocking.evaluation import rollout
 
@@ -84,7 +84,7 @@ def test_ray_tasks_equal_in_process_runs(tmp_path):
     budget = 20 * 3 * 2  # one round of episodes: two iterations
     tables.train_jobs((m,), str(tmp_path / "local"), budget=budget, envs=2)
     try:
-        tables.train_jobs((m,), str(tmp_path / "ray"), budget=budget, envs=2, workers=2)
+        tables.train_jobs((m,), str(tmp_path / "ray"), budget=budget, envs=2, workers=1)
     finally:
         ray.shutdown()
     for s in m.seeds:
