@@ -35,7 +35,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +84,9 @@ class TrainConfig:
     policy: str = "attention"  # "mlp" (§5.1.2) or "attention" (§5.2.5)
     agents: int = 10
     obstacles: int = 20
+    # Ours: a mix of (robots, obstacles) configurations for one size-agnostic (shared) policy; the
+    # k-th round of episodes runs mix[k % len(mix)]. Empty: train on (agents, obstacles) only.
+    mix: tuple[tuple[int, int], ...] = ()
     seed: int = 0
     n_envs: int = 32
     agent_steps: int = 20_000_000  # training budget, counted per robot
@@ -122,6 +125,15 @@ class TrainConfig:
         if not isinstance(self.obstacles, int) or self.obstacles < 0:
             raise ValueError(f"obstacles must be an int >= 0, got {self.obstacles!r}")
         train_seed(self.seed, 0)  # refuses seeds that reach the evaluation seeds
+        for pair in self.mix:
+            if (
+                len(pair) != 2
+                or not all(isinstance(x, int) and x >= 0 for x in pair)
+                or pair[0] < 1
+            ):
+                raise ValueError(f"mix entries must be (robots >= 1, obstacles >= 0), got {pair!r}")
+        if self.mix and not self.shared:
+            raise ValueError("a mix of flock sizes needs one shared policy (shared=True)")
         unknown = set(self.ppo) - {f.name for f in dataclasses.fields(PPOConfig)}
         if unknown:
             raise ValueError(f"unknown PPO settings {sorted(unknown)}")
@@ -153,15 +165,21 @@ class TrainConfig:
         defaults.update(self.ppo)
         return PPOConfig(**defaults)
 
+    def configurations(self) -> tuple[tuple[int, int], ...]:
+        """The (robots, obstacles) pairs trained on, one per round in turn."""
+        return self.mix or ((self.agents, self.obstacles),)
+
     def to_dict(self) -> dict[str, Any]:
         d = dataclasses.asdict(self)
         d["hidden"] = list(self.hidden)
+        d["mix"] = [list(p) for p in self.mix]
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> TrainConfig:
         d = dict(d)
         d["hidden"] = tuple(d.get("hidden", (64, 64)))
+        d["mix"] = tuple(tuple(p) for p in d.get("mix", ()))
         return cls(**d)
 
 
@@ -448,15 +466,25 @@ def train(
     out.mkdir(parents=True, exist_ok=True)
     flock = cfg.flocking_config()
     torch.manual_seed(cfg.seed)
-    env = EpisodeMetricsEnv(make_env(cfg, device=device))
+    envs = [
+        EpisodeMetricsEnv(
+            make_env(cfg, device=device, flock=replace(flock, n_agents=n, n_obstacles=o))
+        )
+        for n, o in cfg.configurations()
+    ]
+    env = envs[0]
     policy = build_policy(cfg, flock).to(device)
     ppo_cfg = cfg.ppo_config()
     T = flock.episode_length
     if T % ppo_cfg.n_steps:
         raise ValueError(f"n_steps = {ppo_cfg.n_steps} must divide the episode length T = {T}")
     per_round = T // ppo_cfg.n_steps  # iterations per round of episodes
-    per_iter = ppo_cfg.n_steps * cfg.n_envs * cfg.agents
-    total = max(per_round, math.ceil(cfg.agent_steps / per_iter / per_round) * per_round)
+    mean_agents = sum(n for n, _ in cfg.configurations()) / len(envs)
+    total = max(
+        per_round,
+        math.ceil(cfg.agent_steps / (ppo_cfg.n_steps * cfg.n_envs * mean_agents) / per_round)
+        * per_round,
+    )
     ppo = PPO(env, policy, ppo_cfg, total_iterations=total, device=device)
     description = _run_description(cfg, policy)
     ckpt_path = out / "checkpoint.pt"
@@ -477,8 +505,12 @@ def train(
     done_here = 0
     while ppo.iteration < total:
         if ppo.iteration % per_round == 0:
-            ppo.reset(seed=train_seed(cfg.seed, ppo.iteration // per_round))
+            k = ppo.iteration // per_round
+            env = envs[k % len(envs)]  # the mix's configuration of this round
+            ppo.env = env
+            ppo.reset(seed=train_seed(cfg.seed, k))
             env.pop_finished()
+        per_iter = ppo_cfg.n_steps * cfg.n_envs * env.env.n_agents
         t0 = time.perf_counter()
         try:
             stats = ppo.train_iteration()
@@ -495,6 +527,8 @@ def train(
             "agent_steps": ppo.agent_steps,
             "wall_s": round(wall, 3),
             "agent_steps_per_s": round(per_iter / dt, 1),
+            "robots": env.env.n_agents,
+            "obstacles": env.env.config.n_obstacles,
         }
         ep = env.pop_finished()
         row["episodes"] = ep.pop("episodes", 0)
@@ -556,6 +590,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--policy", choices=("mlp", "attention"), default=d.policy)
     p.add_argument("--agents", type=int, default=d.agents)
     p.add_argument("--obstacles", type=int, default=d.obstacles)
+    p.add_argument(
+        "--mix", default="", help="train one shared policy on a mix, e.g. '10,20 30,50' (per round)"
+    )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--envs", type=int, default=d.n_envs)
     p.add_argument("--agent-steps", type=float, default=d.agent_steps, help="budget, e.g. 2e7")
@@ -598,6 +635,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         policy=args.policy,
         agents=args.agents,
         obstacles=args.obstacles,
+        mix=tuple(tuple(int(x) for x in c.split(",")) for c in args.mix.split()),
         seed=args.seed,
         n_envs=args.envs,
         agent_steps=int(args.agent_steps),
@@ -614,7 +652,8 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
 
 
 def default_name(cfg: TrainConfig) -> str:
-    parts = [cfg.scheme, cfg.policy, f"{cfg.agents}x{cfg.obstacles}", f"s{cfg.seed}"]
+    sizes = "+".join(f"{n}x{o}" for n, o in cfg.configurations())
+    parts = [cfg.scheme, cfg.policy, sizes, f"s{cfg.seed}"]
     if cfg.critic == "central":
         parts.insert(2, "central")
     return "_".join(parts)

@@ -126,3 +126,15 @@ def test_episode_metrics_match_the_evaluation_definitions():
     track = tracking_distance(torch.stack(pos, 1), torch.stack(tgt, 1))
     assert row["tracking"] == pytest.approx(float(track.mean()), rel=1e-5)
     assert {"term_collision", "term_tracking", "term_distance"} <= set(row)
+
+
+def test_a_mix_of_flock_sizes_trains_one_shared_policy(tmp_path):
+    cfg = tiny(mix=((3, 2), (5, 1)), agent_steps=2 * 20 * 4 * 2)
+    train(cfg, tmp_path / "m", log=_quiet)
+    rows = json.loads(torch.load(tmp_path / "m" / "checkpoint.pt", weights_only=True)["rows"])
+    assert [r["robots"] for r in rows] == [3, 3, 5, 5]  # one round of each, in turn
+    assert rows[-1]["agent_steps"] == 2 * (10 * 2 * 3) + 2 * (10 * 2 * 5)
+    policy, desc = load_policy(tmp_path / "m")
+    assert desc["train"]["mix"] == [[3, 2], [5, 1]]
+    with pytest.raises(ValueError, match="shared policy"):
+        tiny(mix=((3, 2),), shared=False)
