@@ -94,7 +94,7 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
     best = max(r.success_mean for r in rows if r.method.startswith("PPO-AA (ours, tuned)"))
     book.show("best success rate of our PPO-AA on a configuration", best)
     run = RESULTS / METHODS[3].run_name(METHODS[3].seeds[0])
-    actor, _ = actor_for_run(run, deterministic=True)
+    actor, _ = actor_for_run(run)
     path = record_episode(
         runs_dir() / "chapter6_flock.rrd",
         actor,

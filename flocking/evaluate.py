@@ -33,13 +33,22 @@ from flocking.evaluation import (
 __all__ = ["actor_for_run", "main"]
 
 
-def actor_for_run(run: str | Path, deterministic: bool = False) -> tuple[PolicyActor, dict]:
-    """The run's trained policy as an evaluation actor, and the run's description (run.json)."""
+def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[PolicyActor, dict]:
+    """The run's trained policy as an evaluation actor, and the run's description (run.json).
+
+    ``deterministic=None`` (the tables' rule) acts with the policy's expected behaviour: the
+    Gaussian MLP with its mean action; the categorical attention policy by sampling, because its
+    argmax collapses a choice between neighbouring directions of A_i,d onto one of them, while
+    sampling realises their average over steps (in our runs argmax lowered flocking order and
+    tracking on every configuration tried). ``True``/``False`` force the mode or sampling.
+    """
     from flocking.train import load_policy
 
     policy, desc = load_policy(run)
     train = desc["train"]
     attention = train["policy"] == "attention"
+    if deterministic is None:
+        deterministic = not attention
     actor = PolicyActor(
         policy,
         "discrete" if attention else "continuous",
@@ -74,7 +83,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=EVALUATION_SEED)
     p.add_argument("--no-controllers", action="store_true")
     p.add_argument(
-        "--deterministic", action="store_true", help="act with the mode (default: sample π)"
+        "--act",
+        choices=("default", "mode", "sample"),
+        default="default",
+        help="mode, sampling, or the tables' rule (MLP: mean; attention: sample)",
     )
     p.add_argument("--record", default="30,50", help="configuration to record, or 'none'")
     p.add_argument("--record-steps", type=int, default=300)
@@ -83,7 +95,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
     run = Path(args.run)
-    actor, desc = actor_for_run(run, deterministic=args.deterministic)
+    actor, desc = actor_for_run(
+        run, deterministic={"default": None, "mode": True, "sample": False}[args.act]
+    )
     train = desc["train"]
     configs = parse_configs(args.configs)
     if not train.get("shared", True):

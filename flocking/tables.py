@@ -11,11 +11,12 @@ Rows, for the report's seven (robots, obstacles) configurations:
 Every learned row is an evaluation run of trained checkpoints — never a typed number: by default
 the checkpoints shipped in ``results/`` (each directory holds ``policy.pt``, ``run.json``,
 ``metrics.csv`` and ``command.txt``, the exact command that produced it); ``--train`` regenerates
-them all from scratch into ``--runs`` first. A shared policy is trained on one configuration
-(`TRAIN_CONFIGURATION`) and evaluated on all seven (it drives flocks of any size). Every row meets
+them all from scratch into ``--runs`` first. A shared policy is trained on a mix of configurations
+(`TRAIN_CONFIGURATIONS`, one round of episodes each in turn) and evaluated on all seven (it drives
+flocks of any size). Every row meets
 the same evaluation episodes (``flocking.evaluation.EVALUATION_SEED``, never used in training);
-learned policies act with their mode (the Gaussian's mean, the categorical's argmax), as
-evaluation in Stable-Baselines3 and CleanRL does.
+the Gaussian MLP acts with its mean action, the categorical attention policy by sampling
+(``flocking.evaluate.actor_for_run`` says why).
 
 The training jobs (method × seed) are independent: ``--workers N`` runs them as Ray tasks on a local
 Ray instance (``--address`` joins an existing cluster); without ``--workers`` they run one after
@@ -50,7 +51,8 @@ from flocking.evaluation import (
 __all__ = ["METHODS", "Method", "evaluate_runs", "main", "run_job", "train_jobs"]
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
-TRAIN_CONFIGURATION = (10, 20)
+# One shared policy per run, trained on these configurations in turn (flocking.train --mix).
+TRAIN_CONFIGURATIONS: tuple[tuple[int, int], ...] = ((10, 20), (30, 50))
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,7 @@ class Method:
     name: str
     args: tuple[str, ...]
     seeds: tuple[int, ...] = (0, 1, 2)
-    train_on: tuple[int, int] = TRAIN_CONFIGURATION
+    train_on: tuple[tuple[int, int], ...] = TRAIN_CONFIGURATIONS
 
     def run_name(self, seed: int) -> str:
         slug = self.name.lower()
@@ -69,16 +71,16 @@ class Method:
         return f"{slug}_s{seed}"
 
     def command(self, seed: int, runs: str, budget: float, envs: int) -> list[str]:
-        n, o = self.train_on
+        (n, o), *_ = self.train_on
+        sizes = ["--agents", str(n), "--obstacles", str(o)]
+        if len(self.train_on) > 1:
+            sizes = ["--mix", " ".join(f"{a},{b}" for a, b in self.train_on)]
         return [
             sys.executable,
             "-m",
             "flocking.train",
             *self.args,
-            "--agents",
-            str(n),
-            "--obstacles",
-            str(o),
+            *sizes,
             "--seed",
             str(seed),
             "--envs",
@@ -146,12 +148,11 @@ def _evaluate_job(
     seed: int,
     steps: int | None = None,
 ) -> dict[str, Any]:
-    """Evaluate one run's policy (acting with its mode) on each configuration; plain lists, so Ray
-    can return it."""
+    """Evaluate one run's policy on each configuration; plain lists, so Ray can return it."""
     torch.set_num_threads(1)
     from flocking.evaluate import actor_for_run
 
-    actor, _ = actor_for_run(run, deterministic=True)
+    actor, _ = actor_for_run(run)
     base = FlockingConfig()
     out = {}
     for n, o in configurations:
@@ -242,9 +243,9 @@ def evaluate_runs(
             last = dict(zip(rows[0].split(","), rows[-1].split(","), strict=False))
             steps.append(float(last["agent_steps"]))
             secs.append(float(last["wall_s"]))
-        n, o = m.train_on
+        sizes = " + ".join(f"({n}, {o})" for n, o in m.train_on)
         notes[m.name] = (
-            f"trained on ({n}, {o}), seeds {list(m.seeds)}, "
+            f"trained on {sizes}, seeds {list(m.seeds)}, "
             f"{sum(steps) / len(steps) / 1e6:.1f}M agent-steps and "
             f"{sum(secs) / len(secs) / 60:.1f} min per seed (1 CPU thread)"
         )

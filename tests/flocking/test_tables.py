@@ -33,7 +33,7 @@ TINY = (
 
 
 def tiny_method(seeds=(0, 1)) -> Method:
-    return Method("Tiny PPO-AA", TINY, seeds=seeds, train_on=(3, 2))
+    return Method("Tiny PPO-AA", TINY, seeds=seeds, train_on=((3, 2),))
 
 
 def test_learned_rows_are_evaluations_of_the_checkpoints(tmp_path, capsys):
@@ -48,7 +48,7 @@ def test_learned_rows_are_evaluations_of_the_checkpoints(tmp_path, capsys):
     ]
     assert "trained on (3, 2), seeds [0]" in notes["Tiny PPO-AA"]
     # the same numbers as evaluating the checkpoint directly
-    actor, _ = evaluate_cli.actor_for_run(run, deterministic=True)
+    actor, _ = evaluate_cli.actor_for_run(run)
     from flocking.config import FlockingConfig
     from flocking.evaluation import rollout
 
@@ -93,3 +93,15 @@ def test_ray_tasks_equal_in_process_runs(tmp_path):
         for k in a["policy"]:
             assert torch.equal(a["policy"][k], b["policy"][k]), (s, k)
         assert json.loads(a["config"])["train"]["seed"] == s
+
+
+def test_every_method_has_a_command_that_trains_it():
+    from flocking.train import _parser, config_from_args
+
+    for m in tables.METHODS:
+        argv = m.command(0, "runs", budget=1e6, envs=8)[3:]
+        cfg = config_from_args(_parser().parse_args(argv))
+        assert cfg.configurations() == m.train_on and cfg.n_envs == 8
+        assert cfg.agent_steps == 1_000_000 and argv[argv.index("--name") + 1] == m.run_name(0)
+    names = [m.run_name(s) for m in tables.METHODS for s in m.seeds]
+    assert len(set(names)) == len(names)
