@@ -206,6 +206,11 @@ class GibbsReward(RewardScheme):
             flocking order (Definition 6.2) averages; a robot at rest has no heading (cosine 0, as in
             the metric). The report's ψ_k matches each velocity to v_c, whose 0.08 m/s leaves the
             heading of a robot hovering at the target to noise. Default 0.
+        tracking_floor: ours, not the report's: ψ_t = c_t1 · max(|p_i − p_c| − c_t2, 0), no pull
+            within c_t2 of the target. The report's ψ_t = c_t1 (|p_i − p_c| − c_t2) pulls every
+            robot towards the target's point with the same force however many robots are already
+            there, while the Morse repulsion is averaged over N_i (Ê_p): in a flock of 30 the pull
+            beats the repulsion and the robots pile onto the target. Default False.
         form: ``"exp"`` (the report's r_i = exp(−E_i)) or ``"log"`` (ours: log r_i = −E_i). The log
             is a monotone map of each step's global reward, log r̂ = Σ_i log r_i = −Ê, so both share
             §5.2.4's per-step maximiser; but exp(−E) lies in (0, 1], so a contact can cost at most one
@@ -225,8 +230,10 @@ class GibbsReward(RewardScheme):
         contact_energy: float = 0.0,
         form: str = "exp",
         alignment_energy: float = 0.0,
+        tracking_floor: bool = False,
     ) -> None:
         super().__init__(config)
+        self.tracking_floor = bool(tracking_floor)
         if not (isinstance(alignment_energy, int | float) and 0 <= alignment_energy < math.inf):
             raise ValueError(f"alignment_energy must be finite and >= 0, got {alignment_energy!r}")
         self.alignment_energy = float(alignment_energy)
@@ -263,6 +270,8 @@ class GibbsReward(RewardScheme):
             ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
         )
         terms = local_energy_terms(energy_inputs, self.coefficients)
+        if self.tracking_floor:
+            terms["psi_t"] = terms["psi_t"].clamp_min(0.0)
         if self.contact_energy:
             terms["psi_x"] = self.contact_energy * inputs.collided.to(inputs.positions.dtype)
         if self.alignment_energy:

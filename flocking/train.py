@@ -209,12 +209,16 @@ TUNED_SIMPLE: dict[str, Any] = dict(desired_distance=0.35, delta_d=0.1, delta_c=
 # - c_o1 0.05 -> 0.3, c_o2 10 -> 20: touching an obstacle costs 12, one gap of 0.05 m costs 0.9.
 # - contact energy 20 (GibbsReward(contact_energy=...)): every contact, the event Def. 6.1 counts
 #   (with 5, robot-robot contacts stayed at about one step per robot and episode).
-# - alignment energy 0.1 (GibbsReward(alignment_energy=...)): heading disagreement with neighbours.
+# - alignment energy 0.1 (GibbsReward(alignment_energy=...)): heading disagreement with neighbours
+#   (0.5 was worse in a 10M-step trial: more contacts at both sizes).
+# - tracking floor (GibbsReward(tracking_floor=True)): no pull within c_t2 = 0.6 m of the target,
+#   so a flock of 30 does not pile onto it.
 # - reward log r_i = -E_i (GibbsReward(form="log")): exp(-E) in (0, 1] caps what a contact can cost
 #   at one step's reward (about 0.7); the log keeps the energies' scale (first try: success ~0.45).
 TUNED_GIBBS = GibbsCoefficients(d_r=0.3, c_p1=0.05, c_p2=8.0, c_t1=0.2, c_o1=0.3, c_o2=20.0)
 TUNED_CONTACT_ENERGY = 20.0
 TUNED_ALIGNMENT_ENERGY = 0.1
+TUNED_TRACKING_FLOOR = True
 TUNED_FORM = "log"
 
 
@@ -334,6 +338,7 @@ def make_reward(cfg: TrainConfig, flock: FlockingConfig) -> RewardScheme:
         cfg.gibbs_coefficients(),
         contact_energy=TUNED_CONTACT_ENERGY,
         alignment_energy=TUNED_ALIGNMENT_ENERGY,
+        tracking_floor=TUNED_TRACKING_FLOOR,
         form=TUNED_FORM,
     )
 
@@ -368,6 +373,7 @@ def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any
         "contact_energy": getattr(make_reward(cfg, flock), "contact_energy", None),
         "reward_form": getattr(make_reward(cfg, flock), "form", None),
         "alignment_energy": getattr(make_reward(cfg, flock), "alignment_energy", None),
+        "tracking_floor": getattr(make_reward(cfg, flock), "tracking_floor", None),
         "ppo": dataclasses.asdict(cfg.ppo_config()),
         "policy": policy.policy_config(),  # type: ignore[operator]
     }

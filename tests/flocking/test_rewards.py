@@ -263,3 +263,28 @@ def test_alignment_energy_is_the_heading_disagreement_of_definition_6_2():
     order = flocking_order(v.unsqueeze(1), nb.unsqueeze(1))
     _, terms = GibbsReward(cfg, alignment_energy=1.0)(inp)
     assert float(order) == pytest.approx(float(1 - terms["psi_a"][0, :2].mean()))
+
+
+def test_tracking_floor_removes_the_pull_within_c_t2_only():
+    cfg = FlockingConfig(n_agents=2, n_obstacles=0)
+    p = torch.tensor([[[0.3, 0.0], [2.0, 0.0]]])  # 0.3 m and 2 m from the target at the origin
+    d = torch.cdist(p, p)
+    nb = torch.zeros(1, 2, 2, dtype=torch.bool)
+    z = torch.zeros_like(p)
+    inp = RewardInputs(
+        p,
+        z,
+        torch.zeros(1, 2),
+        torch.zeros(1, 2),
+        z,
+        torch.full((1, 2, 12), 0.2),
+        d,
+        nb,
+        torch.zeros(1, 2, dtype=torch.bool),
+    )
+    k = GibbsCoefficients()
+    _, plain = GibbsReward(cfg, k)(inp)
+    _, floored = GibbsReward(cfg, k, tracking_floor=True)(inp)
+    assert float(plain["psi_t"][0, 0]) == pytest.approx(k.c_t1 * (0.3 - k.c_t2))  # negative
+    assert float(floored["psi_t"][0, 0]) == 0.0
+    assert torch.equal(floored["psi_t"][0, 1], plain["psi_t"][0, 1])  # unchanged beyond c_t2
