@@ -174,7 +174,7 @@ def _map(fn: Any, jobs: list[tuple], workers: int | None, address: str | None) -
         if address:
             ray.init(address=address)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            ray.init(num_cpus=workers, include_dashboard=False)
     remote = ray.remote(num_cpus=1)(fn)
     return ray.get([remote.remote(*job) for job in jobs])
 
@@ -188,6 +188,7 @@ def train_jobs(
     address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Train every (method, seed) run into ``runs``; returns each job's argv, exit code, seconds."""
+    runs = str(Path(runs).resolve())  # Ray workers need not share this process's directory
     jobs = []
     for m in methods:
         for s in m.seeds:
@@ -219,7 +220,7 @@ def evaluate_runs(
                 raise FileNotFoundError(
                     f"{path}/policy.pt is missing: train it (python -m flocking.tables --train)"
                 )
-            jobs.append((str(path), list(configurations), episodes, seed, steps))
+            jobs.append((str(path.resolve()), list(configurations), episodes, seed, steps))
             owners.append((m, s, path))
     outs = _map(_evaluate_job, jobs, workers, address)
     results: list[Evaluation] = []
