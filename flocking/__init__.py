@@ -9,8 +9,10 @@ Batched torch tensors ``[n_envs, n_agents, ...]`` throughout, the same code on C
   a PettingZoo view of one of its environments.
 - `success_rate`, `flocking_order` (metrics.py): Definitions 6.1 and 6.2.
 - `MLPPolicy`, `AttentionPolicy` (policies.py): the actor-critics of §5.1.2 and §5.2.5 for PPO.
-- `flocking.energies` (Gibbs energies), `flocking.controllers` (Reynolds, Olfati-Saber) and
-  `flocking.render` (Rerun recordings) are imported by name.
+- `flocking.energies` (Gibbs energies), `flocking.geometry` (p_ji = p_j − p_i, N_i),
+  `flocking.controllers` (Reynolds, Olfati-Saber), `flocking.evaluation` (the one evaluation path
+  of Tables 6.1–6.2), `flocking.train` (``python -m flocking.train``), `flocking.evaluate` and
+  `flocking.tables` (command lines) and `flocking.render` (Rerun recordings) are imported by name.
 """
 
 from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
