@@ -363,16 +363,41 @@ class Factor:
     __rmul__ = __mul__
 
     def __truediv__(self, other: Factor) -> Factor:
-        """Factor division phi / psi, where psi's scope is a subset of phi's (0/0 is taken as 0)."""
+        """Factor division (phi / psi)(x) = phi(x) / psi(x_psi), where psi's scope is a subset of
+        phi's.
+
+        One rule for zeros: 0 / 0 is taken as 0 (as in a conditional P(x, y) / P(y) where P(y) = 0,
+        whose numerator is then 0 too), and x / 0 with x > 0 is refused, since it has no finite
+        value. Only ``allow_zero`` tables can hold zeros.
+
+        >>> p = Factor(["A", "B"], [2, 2], [[0.5, 0.0], [0.0, 0.0]], allow_zero=True)
+        >>> (p / p.marginalize("B")).values   # P(B | A), with the impossible row A = 1 left 0
+        array([[1., 0.],
+               [0., 0.]])
+        >>> Factor(["A"], [2], [1.0, 2.0]) / Factor(["A"], [2], [1.0, 0.0], allow_zero=True)
+        Traceback (most recent call last):
+        ...
+        ValueError: factor division by zero: 2 / 0 at {'A': 1} (only 0 / 0 is taken as 0)
+        """
         if not isinstance(other, Factor):
             return NotImplemented
         extra = [v for v in other._variables if v not in self._index]
         if extra:
             raise ValueError(f"cannot divide by a factor over {extra}, which are not in {self}")
         variables, cardinality = self._union(other)
-        denominator = other._broadcast_to(variables)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            values = np.where(denominator == 0, 0.0, self._values / denominator)
+        numerator = self._values
+        denominator = np.broadcast_to(other._broadcast_to(variables), cardinality)
+        zero = denominator == 0
+        if zero.any():
+            bad = zero & (numerator != 0)
+            if bad.any():
+                where = _first(bad, variables)
+                raise ValueError(
+                    f"factor division by zero: {numerator[tuple(where.values())]:g} / 0 at "
+                    f"{where} (only 0 / 0 is taken as 0)"
+                )
+            denominator = np.where(zero, 1.0, denominator)  # 0 / 1 = 0 where both are 0
+        values = numerator / denominator
         return Factor._trusted(
             variables, cardinality, values, self._allow_zero or other._allow_zero
         )

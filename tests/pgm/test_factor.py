@@ -119,3 +119,21 @@ def test_division_and_product_of_many():
     np.testing.assert_allclose(cond.marginalize(["B"]).values, 1.0)
     assert product([f]).allclose(f)
     assert product([]).sum() == 1.0
+
+
+def test_division_takes_only_zero_over_zero_as_zero():
+    """Issue 13 item 3: 0/0 = 0 (the docstring's rule); x/0 with x > 0 is refused, not 0."""
+    p = Factor(["A", "B"], [2, 3], [[0.2, 0.0, 0.3], [0.0, 0.0, 0.0]], allow_zero=True)
+    cond = p / p.marginalize("B")
+    assert cond.variables == ("A", "B")
+    np.testing.assert_allclose(cond.values, [[0.4, 0.0, 0.6], [0.0, 0.0, 0.0]])
+    # the denominator's axes are aligned by name, not position
+    swapped = p.transpose(["B", "A"]) / p.marginalize("B")
+    assert swapped.allclose(cond)
+    assert (p / p).allclose(Factor(["A", "B"], [2, 3], [[1, 0, 1], [0, 0, 0]], allow_zero=True))
+    with pytest.raises(ValueError, match=r"division by zero: 0.3 / 0 at \{'A': 0, 'B': 2\}"):
+        p / Factor(["B"], [3], [1.0, 1.0, 0.0], allow_zero=True)
+    with pytest.raises(ValueError, match="division by zero"):
+        Factor(["A"], [2], [1.0, 2.0]) / Factor(["A"], [2], [1.0, 0.0], allow_zero=True)
+    with pytest.raises(ValueError, match="not in"):
+        p / Factor(["C"], [2], [1.0, 1.0])
