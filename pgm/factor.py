@@ -75,6 +75,44 @@ def as_variables(
     return tuple(variables)
 
 
+def as_assignment(assignment: Any, what: str = "assignment") -> dict[Variable, Any]:
+    """An assignment ``{variable: value}`` as a dict: the one form every ``pgm`` routine reads.
+
+    A mapping is taken as it is; pgmpy's list of ``(variable, value)`` pairs (``[("x1", 0)]``,
+    as in ``DiscreteFactor.reduce``) is read the same way. Anything else is a TypeError that
+    shows both forms; a variable named twice is a ValueError. Values are checked by the caller,
+    which knows the cardinalities.
+
+    >>> as_assignment({"A": 1}), as_assignment([("A", 1), ("B", 0)])
+    ({'A': 1}, {'A': 1, 'B': 0})
+    >>> as_assignment(("A", 1))
+    Traceback (most recent call last):
+    ...
+    TypeError: an assignment is a dict {variable: value} or a list of (variable, value) pairs, \
+such as {'A': 1} or [('A', 1)]; got ('A', 1), which is one pair: wrap it in a list
+    """
+    if isinstance(assignment, Mapping):
+        return dict(assignment)
+    form = (
+        f"an {what} is a dict {{variable: value}} or a list of (variable, value) pairs, "
+        "such as {'A': 1} or [('A', 1)]"
+    )
+    if isinstance(assignment, str | bytes) or not isinstance(assignment, Iterable):
+        raise TypeError(f"{form}; got {assignment!r}")
+    pairs = list(assignment)
+    out: dict[Variable, Any] = {}
+    for pair in pairs:
+        if not isinstance(pair, tuple | list) or len(pair) != 2:
+            if isinstance(assignment, tuple) and len(pairs) == 2:
+                raise TypeError(f"{form}; got {assignment!r}, which is one pair: wrap it in a list")
+            raise TypeError(f"{form}; got {assignment!r}, whose item {pair!r} is not a pair")
+        v, x = pair
+        if v in out:
+            raise ValueError(f"{what} names variable {v!r} twice: {assignment!r}")
+        out[v] = x
+    return out
+
+
 class Factor:
     """A table ``phi(x_1, ..., x_n) > 0`` over named discrete variables (Definition 2.1).
 
@@ -265,15 +303,13 @@ class Factor:
         with np.errstate(divide="ignore"):
             return np.log(self._values)
 
-    def __getitem__(self, assignment: Assignment) -> float:
-        """phi(x) for an assignment ``{variable: value}``; keys beyond the scope are ignored."""
+    def __getitem__(self, assignment: Assignment | Iterable[tuple[Variable, int]]) -> float:
+        """phi(x) for an assignment ``{variable: value}`` (or a list of ``(variable, value)``
+        pairs, see :func:`as_assignment`); keys beyond the scope are ignored."""
         return float(self._values[self._index_of(assignment)])
 
     def _index_of(self, assignment: Assignment) -> tuple[int, ...]:
-        if not isinstance(assignment, Mapping):
-            raise TypeError(
-                f"index a factor with an assignment dict {{variable: value}}; got {assignment!r}"
-            )
+        assignment = as_assignment(assignment)
         missing = [v for v in self._variables if v not in assignment]
         if missing:
             raise KeyError(f"assignment {dict(assignment)} gives no value for {missing}")
@@ -434,10 +470,18 @@ class Factor:
         out = self.marginalize([v for v in self._variables if v not in set(variables)])
         return out.transpose(variables)
 
-    def reduce(self, evidence: Assignment) -> Factor:
-        """Fix variables to observed values: phi(x_rest, x_E = e). Keys outside the scope are ignored."""
+    def reduce(self, evidence: Assignment | Iterable[tuple[Variable, int]]) -> Factor:
+        """Fix variables to observed values: phi(x_rest, x_E = e). Keys outside the scope are ignored.
+
+        ``evidence`` is a dict ``{variable: value}`` or pgmpy's list of ``(variable, value)`` pairs
+        (:func:`as_assignment`), as everywhere in ``pgm``:
+
+        >>> f = Factor(["x1", "x2"], [2, 3], range(1, 7))
+        >>> f.reduce([("x1", 1)]).values, f.reduce({"x1": 1}).values
+        (array([4., 5., 6.]), array([4., 5., 6.]))
+        """
         index: list[Any] = [slice(None)] * len(self._variables)
-        for v, x in evidence.items():
+        for v, x in as_assignment(evidence, "evidence").items():
             if v not in self._index:
                 continue
             i = self._index[v]

@@ -30,7 +30,7 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from pgm.factor import Assignment, Factor, Variable, as_variables, cardinalities
+from pgm.factor import Assignment, Factor, Variable, as_assignment, as_variables, cardinalities
 from pgm.graph import UndirectedGraph
 from pgm.inference.common import zero_probability
 from pgm.inference.elimination import (
@@ -99,15 +99,16 @@ class GibbsDistribution:
     # -- the unnormalised measure ------------------------------------------------------------
     def unnormalized(self, assignment: Assignment) -> float:
         """prod_c phi_c(x_c) at a full assignment."""
-        self._check_assignment(assignment)
+        assignment = self._check_assignment(assignment)
         return float(np.prod([f[assignment] for f in self._factors]))
 
     def energy(self, assignment: Assignment) -> float:
         """Total energy E(x) = sum_c psi_c(x_c) = -sum_c log phi_c(x_c)."""
-        self._check_assignment(assignment)
+        assignment = self._check_assignment(assignment)
         return float(-sum(np.log(f[assignment]) for f in self._factors))
 
-    def _check_assignment(self, assignment: Assignment) -> None:
+    def _check_assignment(self, assignment: Assignment) -> dict[Variable, int]:
+        assignment = as_assignment(assignment)
         missing = [v for v in self._cardinality if v not in assignment]
         if missing:
             raise KeyError(f"assignment {dict(assignment)} gives no value for {missing}")
@@ -118,6 +119,7 @@ class GibbsDistribution:
             x = assignment[v]
             if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
                 raise ValueError(f"value {x!r} of variable {v!r} is not one of 0..{k - 1}")
+        return assignment
 
     # -- normalisation ----------------------------------------------------------------------
     def elimination_order(
@@ -207,7 +209,7 @@ class GibbsDistribution:
         Computed in scaled form (right even where prod_c phi_c overflows the float range); a model
         whose factors are zero everywhere (Z = 0) is a ValueError, not NaN.
         """
-        self._check_assignment(assignment)
+        assignment = self._check_assignment(assignment)
         if self._n_entries() <= MAX_JOINT_ENTRIES:
             t, log_m = self._scaled_joint()
             total = float(t.sum())
@@ -240,7 +242,11 @@ class GibbsDistribution:
     def conditional(
         self, query: Variable | Sequence[Variable], evidence: Mapping[Variable, int]
     ) -> Factor:
-        """P(x_Q | x_E = e), a normalised table over ``query`` (exact, by variable elimination)."""
+        """P(x_Q | x_E = e), a normalised table over ``query`` (exact, by variable elimination).
+
+        ``evidence`` is a dict or a list of ``(variable, value)`` pairs, as everywhere in ``pgm``.
+        """
+        evidence = as_assignment(evidence, "evidence")
         query = as_variables(query, self._cardinality)
         hidden = [v for v in self._cardinality if v not in evidence and v not in query]
         order = self.elimination_order(

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from pgm.factor import Factor, Variable
+from pgm.factor import Factor, Variable, as_assignment
 
 
 def factors_of(model: Any, what: str) -> list[Factor]:
@@ -41,11 +41,12 @@ def factors_of(model: Any, what: str) -> list[Factor]:
     return factors
 
 
-def check_evidence(
-    evidence: Mapping[Variable, int] | None, card: Mapping[Variable, int]
-) -> dict[Variable, int]:
-    """Validated ``{variable: value}``: a ValueError names an unknown variable or a bad value."""
-    evidence = dict(evidence or {})
+def check_evidence(evidence: Any, card: Mapping[Variable, int]) -> dict[Variable, int]:
+    """Validated ``{variable: value}``: a ValueError names an unknown variable or a bad value.
+
+    ``evidence`` is a dict or a list of ``(variable, value)`` pairs (:func:`~pgm.factor.as_assignment`).
+    """
+    evidence = as_assignment(evidence or {}, "evidence")
     for v, x in evidence.items():
         if v not in card:
             raise ValueError(f"evidence names {v!r}, which is not a variable of the model")

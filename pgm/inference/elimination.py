@@ -38,7 +38,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, as_variables, cardinalities
+from pgm.factor import Factor, Variable, as_assignment, as_variables, cardinalities
 from pgm.inference.common import check_evidence, factors_of, has_zeros, zero_probability
 
 
@@ -406,7 +406,7 @@ def variable_elimination(
     factors = factors_of(model, "variable elimination")
     card = cardinalities(factors)
     query = as_variables(query, card)
-    evidence = dict(evidence or {})
+    evidence = as_assignment(evidence or {}, "evidence")
     if len(set(query)) != len(query):
         raise ValueError(f"query {query} repeats a variable")
     for q in query:

@@ -137,3 +137,42 @@ def test_division_takes_only_zero_over_zero_as_zero():
         Factor(["A"], [2], [1.0, 2.0]) / Factor(["A"], [2], [1.0, 0.0], allow_zero=True)
     with pytest.raises(ValueError, match="not in"):
         p / Factor(["C"], [2], [1.0, 1.0])
+
+
+def test_pgmpy_list_of_pairs_is_an_assignment_everywhere():
+    """Issue 13 item 4: ``reduce([("x1", 0)])`` raised AttributeError while variable_elimination
+    took the same list silently; now reduce, indexing, evidence and GibbsDistribution all read
+    a dict or a list of (variable, value) pairs, and refuse anything else alike."""
+    import pgm
+
+    f = Factor(["x1", "x2"], [2, 3], np.arange(1.0, 7.0))
+    assert f.reduce([("x1", 0)]) == f.reduce({"x1": 0})
+    assert f.reduce((("x1", 1), ("x2", 2))).values == f[{"x1": 1, "x2": 2}]
+    assert f[[("x1", 1), ("x2", 0)]] == f[{"x1": 1, "x2": 0}] == 4.0
+    g = Factor(["x2", "x3"], [3, 2], np.arange(1.0, 7.0))
+    want = pgm.variable_elimination([f, g], ["x3"], {"x1": 1})
+    assert pgm.variable_elimination([f, g], ["x3"], [("x1", 1)]).allclose(want)
+    assert pgm.all_marginals([f, g], [("x1", 1)])["x3"].allclose(want)
+    assert pgm.belief_propagation([f, g], [("x1", 1)]).marginal("x3").allclose(want)
+    P = pgm.GibbsDistribution([f, g])
+    assert P.conditional("x3", [("x1", 1)]).allclose(want)
+    assert P.probability([("x1", 1), ("x2", 0), ("x3", 1)]) == pytest.approx(
+        P.probability({"x1": 1, "x2": 0, "x3": 1})
+    )
+    expected = r"dict \{variable: value\} or a list of \(variable, value\) pairs"
+    for bad in (("x1", 0), "x1", 3, [("x1", 0, 1)], ["x1"]):
+        for call in (
+            lambda b: f.reduce(b),
+            lambda b: f[b],
+            lambda b: pgm.variable_elimination([f, g], ["x3"], b),
+            lambda b: pgm.belief_propagation([f, g], b),
+            lambda b: P.conditional("x3", b),
+        ):
+            with pytest.raises(TypeError, match=expected):
+                call(bad)
+    with pytest.raises(TypeError, match="one pair: wrap it in a list"):
+        f.reduce(("x1", 0))
+    with pytest.raises(ValueError, match="names variable 'x1' twice"):
+        f.reduce([("x1", 0), ("x1", 1)])
+    with pytest.raises(ValueError, match="not one of 0..1"):
+        f.reduce([("x1", 2)])
