@@ -507,6 +507,7 @@ def all_marginals(
     children: list[list[int]] = []
     upward: list[_Table] = []
     parent: list[int | None] = []
+    totals: list[_Table] = []
     for i, v in enumerate(order):
         involved = [(t, src) for t, src in pending if v in t.vars]
         pending = [(t, src) for t, src in pending if v not in t.vars]
@@ -518,8 +519,14 @@ def all_marginals(
         parent.append(None)
         message = _combine([t for t, _ in involved], clique[1:], card)
         upward.append(message)
-        if message.vars:  # an empty message is a root's total (Z of its component): not needed
+        if message.vars:  # an empty message is a root's total (Z of its component)
             pending.append((message, i))
+        else:
+            totals.append(message)
+    # P(e) = 0 may show only in a part no belief sees: a fully observed factor, or a component
+    # whose total is zero while another component's beliefs are fine.
+    if any(_log_total(t) == -math.inf for t in totals + [t for t, _ in pending]):
+        raise zero_probability("all_marginals", evidence)
     # Backward pass: from the roots (last steps) down.
     downward: dict[int, _Table] = {}
     beliefs: dict[Variable, Factor] = {}

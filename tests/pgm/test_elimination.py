@@ -272,3 +272,18 @@ def test_all_marginals_on_one_factor_over_three_variables():
     got = all_marginals([f])
     for v in "ABC":
         assert np.allclose(got[v].values, f.keep([v]).normalize().values, rtol=1e-12)
+
+
+def test_all_marginals_sees_impossible_evidence_in_a_part_no_belief_covers():
+    """Found by the random-model property test: P(e) = 0 in a fully observed factor (its own
+    component) was dropped, and all_marginals returned the other part's beliefs (or {})."""
+    impossible = Factor(["x4"], [2], [0.0, 1.0], allow_zero=True)
+    other = Factor(["x0"], [2], [1.0, 2.0])
+    with pytest.raises(ValueError, match=r"the evidence \{'x4': 0\} has probability zero"):
+        all_marginals([impossible, other], {"x4": 0})
+    with pytest.raises(ValueError, match="probability zero"):
+        all_marginals([impossible], {"x4": 0})
+    assert all_marginals([impossible], {"x4": 1}) == {}
+    split = [Factor(["A", "B"], [2, 2], [[0.0, 0.0], [0.0, 1.0]], allow_zero=True), other]
+    with pytest.raises(ValueError, match="probability zero"):
+        all_marginals(split, {"A": 0})
