@@ -1,0 +1,573 @@
+"""Dec-POMDPs solved exactly where they are small (report, Section 4.2, Definition 4.3).
+
+A Dec-POMDP (Definition 4.3) is the tuple (V, S, A, T, O, Z, R, lambda): n agents V = {1..n}, a
+global state space S, joint actions A = A_1 x ... x A_n, a joint transition function T(s' | s, a),
+joint observations O = O_1 x ... x O_n with a joint sensor model Z(o | s), one reward R(s', a, s)
+shared by every agent, and the initial distribution lambda. Agent i sees only its own o_i.
+
+Storage
+-------
+:class:`DecPOMDP` keeps the hidden process as a :class:`rl.mdp.TabularMDP` over *joint* actions
+(joint action index = ``np.ravel_multi_index((a_1, ..., a_n), action_counts)``, agent 1 most
+significant) and the sensor model as::
+
+    observation_model[s, o]    = Z(o | s)        Definition 4.3's form
+    observation_model[a, s, o] = Z(o | s, a)     the action-dependent form (needed by Dec-Tiger)
+
+with joint observation o = ``np.ravel_multi_index((o_1, ..., o_n), observation_counts)``.
+
+Policies
+--------
+Over a finite horizon h an agent's deterministic policy maps its own observation history
+(o_{i,1}, ..., o_{i,t}) to an action (its own past actions follow from the policy, so they need not
+be remembered). It is stored as an *observation-history table*: a list ``rules`` of h integer
+arrays, ``rules[t][k]`` = the action after the history whose base-|O_i| digits are k (o_{i,1} most
+significant; ``rules[0]`` has one entry). This is the same object as a *policy tree* (the root is
+``rules[0][0]``; the child of node k at depth t along o is node k |O_i| + o at depth t + 1);
+:func:`policy_tree_lines` prints it as one. A joint policy is a tuple of n such tables.
+
+The value of a joint policy pi over horizon h is E[sum_{t<h} gamma^t R(S_{t+1}, A_t, S_t)]
+(:func:`evaluate_joint_policy`: exact, forward over every joint history). Observations o_1 .. o_{h-1}
+matter; the first action is taken before any observation (the usual convention of Dec-Tiger's
+published values; Definition 4.2's o_0 is not used).
+
+Exact solvers
+-------------
+* :func:`brute_force_optimum` (two agents): every pair of policy trees, evaluated by the backward
+  recursion V(q_1, q_2, s) = r(s, a) + gamma sum_{s', o} T(s'|s,a) Z(o|s',a) V(q_1/o_1, q_2/o_2, s');
+  |A_i|^((|O_i|^h - 1) / (|O_i| - 1)) trees per agent (Dec-Tiger h = 3: 2187, 4.8 million pairs).
+* :func:`maa_star` (two agents): multi-agent A* (Szer, Charpillet and Zilberstein 2005), searching
+  partial joint policies stage by stage. A node fixes the decision rules of stages 0..t-1; its
+  value is the exact reward of those stages plus an upper bound on the rest, the value of the
+  centralised POMDP in which the agents share every observation (Q_POMDP), at each joint history's
+  joint belief. Nodes are expanded lazily, best child first (incremental expansion), and the last
+  stage is solved exactly as a collaborative Bayesian game (max over agent 1's rule of the sum
+  of agent 2's best responses), so the 3^8 x 3^8 last-stage children of Dec-Tiger h = 4 are never
+  listed. The first complete policy popped is optimal. The search is exact; its cost grows doubly
+  exponentially with h, as it must (finite-horizon Dec-POMDPs are NEXP-complete).
+
+:func:`dec_tiger` builds the classic problem with the rewards of the MADP toolbox's
+``problems/dectiger.dpomdp`` (listening accuracy 0.85). Its optimal values for h = 2, 3, 4 are
+-4, 5.1908 and 4.8028 (published, e.g. by Szer et al. 2005 and the MADP toolbox).
+
+>>> tiger = dec_tiger()
+>>> value, policy = maa_star(tiger, horizon=2)
+>>> round(value, 4), policy_tree_lines(tiger, policy[0], agent=0)[0]
+(-4.0, 't=0: listen')
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+
+from rl._checks import check_count
+from rl.mdp import TabularMDP
+
+__all__ = [
+    "DecPOMDP",
+    "dec_tiger",
+    "random_dec_pomdp",
+    "evaluate_joint_policy",
+    "brute_force_optimum",
+    "maa_star",
+    "centralised_pomdp_value",
+    "policy_tree_lines",
+    "joint_policy_from_function",
+    "SearchStats",
+]
+
+Rules = list[np.ndarray]  # one agent's observation-history table
+JointPolicy = tuple[Rules, ...]
+
+_DENSE_LIMIT = 20_000_000
+
+
+class DecPOMDP:
+    """A finite Dec-POMDP (V, S, A, T, O, Z, R, lambda) (Definition 4.3).
+
+    Parameters
+    ----------
+    mdp : TabularMDP
+        The hidden process over joint actions: ``mdp.n_actions == prod(action_counts)``; its
+        rewards are the shared reward R, its gamma the discount. It must have no terminal states
+        (finite-horizon problems reset instead, as Dec-Tiger does).
+    observation_model : array [S, O] or [A, S, O]
+        Z(o | s) or Z(o | s, a) over joint observations o (module docstring).
+    action_counts, observation_counts : sequences of ints
+        |A_i| and |O_i| for each agent (the same length n >= 1).
+    action_labels, observation_labels : per-agent lists of labels, optional.
+
+    >>> tiger = dec_tiger()
+    >>> tiger.n_agents, tiger.action_counts, tiger.observation_counts
+    (2, (3, 3), (2, 2))
+    >>> tiger.joint_action(("listen", "listen"))
+    0
+    """
+
+    def __init__(
+        self,
+        mdp: TabularMDP,
+        observation_model: Any,
+        action_counts: Sequence[int],
+        observation_counts: Sequence[int],
+        action_labels: Sequence[Sequence[Any]] | None = None,
+        observation_labels: Sequence[Sequence[Any]] | None = None,
+    ) -> None:
+        if not isinstance(mdp, TabularMDP):
+            raise ValueError(f"mdp must be a TabularMDP over joint actions, got {type(mdp)}")
+        self.action_counts = tuple(check_count(c, "action_counts[i]") for c in action_counts)
+        self.observation_counts = tuple(
+            check_count(c, "observation_counts[i]") for c in observation_counts
+        )
+        if len(self.action_counts) == 0 or len(self.action_counts) != len(self.observation_counts):
+            raise ValueError(
+                "action_counts and observation_counts need one entry per agent (n >= 1), got "
+                f"{len(self.action_counts)} and {len(self.observation_counts)}"
+            )
+        self.n_agents = len(self.action_counts)
+        JA, JO = int(np.prod(self.action_counts)), int(np.prod(self.observation_counts))
+        if mdp.n_actions != JA:
+            raise ValueError(
+                f"mdp has {mdp.n_actions} actions but the agents' joint actions number "
+                f"prod{self.action_counts} = {JA}"
+            )
+        if mdp.terminal.any():
+            raise ValueError("a DecPOMDP's mdp must not have terminal states (reset instead)")
+        S = mdp.n_states
+        if S * JA * S * JO > _DENSE_LIMIT:
+            raise ValueError(f"S^2 |A| |O| = {S * JA * S * JO:,} is too large for exact solvers")
+        Z = np.asarray(observation_model, dtype=float)
+        if Z.shape == (S, JO):
+            Z = np.broadcast_to(Z, (JA, S, JO))
+            self.action_dependent = False
+        elif Z.shape == (JA, S, JO):
+            self.action_dependent = True
+        else:
+            raise ValueError(
+                f"observation_model must have shape [S, O] = [{S}, {JO}] or [A, S, O] = "
+                f"[{JA}, {S}, {JO}] over joint actions and observations, got {Z.shape}"
+            )
+        if not np.all(np.isfinite(Z)) or np.any(Z < 0):
+            raise ValueError("observation_model must hold finite non-negative probabilities")
+        sums = Z.sum(axis=-1)
+        if np.any(np.abs(sums - 1.0) > 1e-9):
+            a, s = map(int, np.argwhere(np.abs(sums - 1.0) > 1e-9)[0])
+            raise ValueError(f"observation_model: row Z(.|s={s}, a={a}) sums to {sums[a, s]:g}")
+        self.mdp = mdp
+        self.n_states, self.n_joint_actions, self.n_joint_observations = S, JA, JO
+        self.gamma = mdp.gamma
+        self.observation_model = np.array(Z)
+        self.observation_model.setflags(write=False)
+        T = mdp.transitions  # [S, JA, S']
+        # P[s, a, s', o] = T(s' | s, a) Z(o | s', a)
+        self.dynamics = np.einsum("sat,ato->sato", T, self.observation_model)
+        self.dynamics.setflags(write=False)
+        self.rewards = mdp.expected_rewards  # r[s, a] = sum_s' T R
+        self.action_labels = [
+            list(range(c)) if action_labels is None else list(action_labels[i])
+            for i, c in enumerate(self.action_counts)
+        ]
+        self.observation_labels = [
+            list(range(c)) if observation_labels is None else list(observation_labels[i])
+            for i, c in enumerate(self.observation_counts)
+        ]
+        for kind, labels, counts in (
+            ("action", self.action_labels, self.action_counts),
+            ("observation", self.observation_labels, self.observation_counts),
+        ):
+            for i, (lab, c) in enumerate(zip(labels, counts, strict=True)):
+                if len(lab) != c:
+                    raise ValueError(f"agent {i} has {len(lab)} {kind} labels for {c} {kind}s")
+
+    def joint_action(self, actions: Sequence[Any]) -> int:
+        """The joint action index of per-agent actions (indices or labels)."""
+        if len(actions) != self.n_agents:
+            raise ValueError(f"need one action per agent ({self.n_agents}), got {len(actions)}")
+        idx = []
+        for i, a in enumerate(actions):
+            if isinstance(a, int | np.integer) and 0 <= int(a) < self.action_counts[i]:
+                idx.append(int(a))
+            elif a in self.action_labels[i]:
+                idx.append(self.action_labels[i].index(a))
+            else:
+                raise ValueError(f"agent {i} has no action {a!r}")
+        return int(np.ravel_multi_index(idx, self.action_counts))
+
+    def __repr__(self) -> str:
+        return (
+            f"DecPOMDP(n={self.n_agents}, S={self.n_states}, A={self.action_counts}, "
+            f"O={self.observation_counts}, gamma={self.gamma})"
+        )
+
+
+# ------------------------------------------------------------------------------------ problems
+TIGER_ACTIONS = ["listen", "open-left", "open-right"]
+TIGER_OBSERVATIONS = ["hear-left", "hear-right"]
+
+
+def dec_tiger(accuracy: float = 0.85) -> DecPOMDP:
+    """Dec-Tiger (Nair et al. 2003) as in the MADP toolbox's ``problems/dectiger.dpomdp``.
+
+    States tiger-left, tiger-right (uniform start). Actions listen, open-left, open-right; each
+    agent hears the tiger's side correctly with probability ``accuracy`` when both listen (the
+    joint observation's two parts independent), and hears either side with probability 1/2
+    otherwise; any joint action but (listen, listen) resets the tiger uniformly. Rewards R(s, a):
+    both listen -2; both open the tiger's door -50; both open the other door +20; they open
+    different doors -100; one opens the tiger's door while the other listens -101; one opens the
+    other door while the other listens +9. gamma = 1.
+    """
+    if not 0.0 <= accuracy <= 1.0:
+        raise ValueError(f"accuracy must be a probability in [0, 1], got {accuracy}")
+    L, OL, OR = 0, 1, 2
+    S, A = 2, 3
+    T = np.full((S, A * A, S), 0.5)
+    T[:, L * A + L] = np.eye(2)
+    hear = np.array([[accuracy, 1 - accuracy], [1 - accuracy, accuracy]])  # [s, o_i]
+    Z = np.full((A * A, S, 4), 0.25)
+    Z[L * A + L] = np.einsum("so,sp->sop", hear, hear).reshape(S, 4)
+    r = np.zeros((S, A, A))  # r[s, a1, a2], s = 0 tiger-left
+    for s, tiger_door, other_door in ((0, OL, OR), (1, OR, OL)):
+        r[s, L, L] = -2
+        r[s, tiger_door, tiger_door] = -50
+        r[s, other_door, other_door] = 20
+        r[s, OL, OR] = r[s, OR, OL] = -100
+        r[s, tiger_door, L] = r[s, L, tiger_door] = -101
+        r[s, other_door, L] = r[s, L, other_door] = 9
+    R = np.broadcast_to(r.reshape(S, A * A, 1), (S, A * A, S))
+    mdp = TabularMDP(
+        T, R, [0.5, 0.5], gamma=1.0, states=["tiger-left", "tiger-right"],
+        actions=[f"{a}/{b}" for a in TIGER_ACTIONS for b in TIGER_ACTIONS],
+    )  # fmt: skip
+    return DecPOMDP(mdp, Z, (3, 3), (2, 2), [TIGER_ACTIONS] * 2, [TIGER_OBSERVATIONS] * 2)
+
+
+def random_dec_pomdp(
+    n_states: int,
+    action_counts: Sequence[int],
+    observation_counts: Sequence[int],
+    *,
+    seed: int,
+    gamma: float = 1.0,
+) -> DecPOMDP:
+    """A random Dec-POMDP for tests: Dirichlet T and Z(o | s, a), rewards in [-1, 1]."""
+    rng = np.random.default_rng(seed)
+    JA, JO = int(np.prod(action_counts)), int(np.prod(observation_counts))
+    T = rng.dirichlet(np.ones(n_states), size=(n_states, JA))
+    Z = rng.dirichlet(np.ones(JO) * 0.7, size=(JA, n_states))
+    R = rng.uniform(-1, 1, size=(n_states, JA, 1)) * np.ones((1, 1, n_states))
+    mdp = TabularMDP(T, R, rng.dirichlet(np.ones(n_states)), gamma)
+    return DecPOMDP(mdp, Z, action_counts, observation_counts)
+
+
+# --------------------------------------------------------------------------------- evaluation
+def _check_rules(dec: DecPOMDP, policy: Sequence[Rules], horizon: int) -> list[list[np.ndarray]]:
+    if len(policy) != dec.n_agents:
+        raise ValueError(f"a joint policy needs one table per agent ({dec.n_agents})")
+    out = []
+    for i, rules in enumerate(policy):
+        if len(rules) < horizon:
+            raise ValueError(f"agent {i}'s policy has {len(rules)} stages, horizon is {horizon}")
+        checked = []
+        for t in range(horizon):
+            r = np.asarray(rules[t])
+            n_hist = dec.observation_counts[i] ** t
+            if r.shape != (n_hist,) or not np.issubdtype(r.dtype, np.integer):
+                raise ValueError(
+                    f"agent {i}, stage {t}: need {n_hist} integer actions (one per observation "
+                    f"history), got shape {r.shape} dtype {r.dtype}"
+                )
+            if r.min() < 0 or r.max() >= dec.action_counts[i]:
+                raise ValueError(
+                    f"agent {i}, stage {t}: actions outside [0, {dec.action_counts[i]})"
+                )
+            checked.append(r)
+        out.append(checked)
+    return out
+
+
+def evaluate_joint_policy(dec: DecPOMDP, policy: Sequence[Rules], horizon: int) -> float:
+    """E[sum_{t<h} gamma^t R_t] of a deterministic joint policy (exact, any number of agents).
+
+    Keeps alpha_t[s, theta_1, ..., theta_n] = P(S_t = s, observation histories theta) and adds
+    gamma^t sum alpha_t(s, theta) r(s, pi(theta)) stage by stage.
+    """
+    horizon = check_count(horizon, "horizon")
+    rules = _check_rules(dec, policy, horizon)
+    n, S = dec.n_agents, dec.n_states
+    alpha = dec.mdp.initial.reshape((S,) + (1,) * n)
+    value = 0.0
+    for t in range(horizon):
+        grids = np.meshgrid(*[rules[i][t] for i in range(n)], indexing="ij")
+        ja = np.ravel_multi_index(grids, dec.action_counts)  # [H_1, ..., H_n]
+        value += dec.gamma**t * float((alpha * dec.rewards[:, ja]).sum())
+        if t == horizon - 1:
+            break
+        P = dec.dynamics[:, ja]  # [S, H..., S', JO]
+        P = P.reshape(P.shape[:-1] + dec.observation_counts)  # [S, H..., S', O_1..O_n]
+        nxt = np.einsum(alpha, [0, *range(1, n + 1)], P, [0, *range(1, 2 * n + 2)],
+                        [n + 1, *range(1, n + 1), *range(n + 2, 2 * n + 2)])  # fmt: skip
+        # [S', H_1..H_n, O_1..O_n] -> [S', H_1 O_1, ..., H_n O_n] (history digits, o last)
+        order = [0] + [k for i in range(n) for k in (1 + i, n + 1 + i)]
+        H = nxt.shape[1 : n + 1]
+        alpha = nxt.transpose(order).reshape(
+            (S,) + tuple(h * o for h, o in zip(H, dec.observation_counts, strict=True))
+        )
+    return value
+
+
+def joint_policy_from_function(dec: DecPOMDP, agent_policy, horizon: int) -> JointPolicy:
+    """Tables from a function ``agent_policy(i, history: tuple of observation indices) -> action``."""
+    out = []
+    for i in range(dec.n_agents):
+        O = dec.observation_counts[i]
+        out.append(
+            [
+                np.array(
+                    [agent_policy(i, h) for h in itertools.product(range(O), repeat=t)],
+                    dtype=np.int64,
+                )
+                for t in range(horizon)
+            ]
+        )
+    return tuple(out)
+
+
+def policy_tree_lines(dec: DecPOMDP, rules: Rules, agent: int) -> list[str]:
+    """One agent's table as text, one line per stage: ``t=1: hear-left -> listen, ...``."""
+    acts, obs = dec.action_labels[agent], dec.observation_labels[agent]
+    lines = []
+    for t, r in enumerate(rules):
+        if t == 0:
+            lines.append(f"t=0: {acts[int(r[0])]}")
+            continue
+        items = []
+        for k, h in enumerate(itertools.product(range(len(obs)), repeat=t)):
+            items.append(f"{','.join(str(obs[o]) for o in h)} -> {acts[int(r[k])]}")
+        lines.append(f"t={t}: " + "; ".join(items))
+    return lines
+
+
+# ------------------------------------------------------------------------------- brute force
+def _two_agents(dec: DecPOMDP, who: str) -> None:
+    if dec.n_agents != 2:
+        raise ValueError(f"{who} is implemented for two agents, this Dec-POMDP has {dec.n_agents}")
+
+
+def _tree_count(A: int, O: int, h: int) -> int:
+    return A ** sum(O**t for t in range(h))
+
+
+def brute_force_optimum(
+    dec: DecPOMDP, horizon: int, max_pairs: int = 5_000_000
+) -> tuple[float, JointPolicy]:
+    """The optimal joint policy by evaluating every pair of policy trees (two agents).
+
+    Raises ValueError when there are more than ``max_pairs`` pairs (Dec-Tiger h = 4 would need
+    3^15 trees per agent: use :func:`maa_star`).
+    """
+    _two_agents(dec, "brute_force_optimum")
+    horizon = check_count(horizon, "horizon")
+    (A1, A2), (O1, O2) = dec.action_counts, dec.observation_counts
+    pairs = _tree_count(A1, O1, horizon) * _tree_count(A2, O2, horizon)
+    if pairs > max_pairs:
+        raise ValueError(
+            f"horizon {horizon} has {pairs:,} pairs of policy trees (max_pairs = {max_pairs:,})"
+        )
+    S = dec.n_states
+    P = dec.dynamics.reshape(S, A1, A2, S, O1, O2)
+    r = dec.rewards.reshape(S, A1, A2)
+    # trees[k] = (action [N], children [N, O] into trees[k-1]); k steps to go
+    trees1 = [(np.arange(A1), np.zeros((A1, 0), dtype=np.int64))]
+    trees2 = [(np.arange(A2), np.zeros((A2, 0), dtype=np.int64))]
+    V = np.transpose(r, (1, 2, 0))  # [N1, N2, S] for one step to go
+    for _ in range(1, horizon):
+        new = []
+        for A, O, trees in ((A1, O1, trees1), (A2, O2, trees2)):
+            N = len(trees[-1][0])
+            combos = np.array(list(itertools.product(range(A), *[range(N)] * O)), dtype=np.int64)
+            new.append((combos[:, 0], combos[:, 1:]))
+        (a, c), (b, d) = new
+        trees1.append(new[0])
+        trees2.append(new[1])
+        # W[a, b, s, o1, o2, i, j] = sum_s' P[s, a, b, s', o1, o2] V[i, j, s']
+        W = np.einsum("sabtuv,ijt->absuvij", P, V)
+        Vn = np.empty((len(a), len(b), S))
+        for s in range(S):
+            acc = r[s][a[:, None], b[None, :]].copy()
+            for o1 in range(O1):
+                for o2 in range(O2):
+                    acc += dec.gamma * W[a[:, None], b[None, :], s, o1, o2, c[:, o1][:, None],
+                                         d[:, o2][None, :]]  # fmt: skip
+            Vn[:, :, s] = acc
+        V = Vn
+    values = V @ dec.mdp.initial
+    i, j = np.unravel_index(int(np.argmax(values)), values.shape)
+    return float(values[i, j]), (_tree_to_rules(trees1, i, O1), _tree_to_rules(trees2, j, O2))
+
+
+def _tree_to_rules(trees, root: int, O: int) -> Rules:
+    h = len(trees)
+    rules: Rules = []
+    nodes = np.array([root])
+    for k in range(h - 1, -1, -1):
+        act, children = trees[k]
+        rules.append(act[nodes].astype(np.int64))
+        if k > 0:
+            nodes = children[nodes].reshape(-1)  # history digits: parent then o
+    return rules
+
+
+# ------------------------------------------------------------------------------------ MAA*
+def centralised_pomdp_value(dec: DecPOMDP, beliefs: np.ndarray, steps: int, memo=None):
+    """Q_POMDP: the optimal value of the centralised POMDP (every agent sees the joint
+    observation) over ``steps`` stages, for unnormalised beliefs ``[B, S]`` (mass times belief;
+    the value is positively homogeneous). An upper bound on any Dec-POMDP policy's value."""
+    beliefs = np.atleast_2d(np.asarray(beliefs, dtype=float))
+    memo = {} if memo is None else memo
+    out = np.zeros(len(beliefs))
+    if steps == 0:
+        return out
+    for k, beta in enumerate(beliefs):
+        mass = beta.sum()
+        if mass <= 0:
+            continue
+        b = beta / mass
+        key = (steps, tuple(np.round(b, 12)))
+        if key not in memo:
+            nxt = np.einsum("s,sato->aot", b, dec.dynamics)  # [A, O, S']
+            future = centralised_pomdp_value(
+                dec, nxt.reshape(-1, dec.n_states), steps - 1, memo
+            ).reshape(nxt.shape[:2])
+            memo[key] = float(np.max(b @ dec.rewards + dec.gamma * future.sum(axis=1)))
+        out[k] = mass * memo[key]
+    return out
+
+
+class SearchStats:
+    """Counters of one :func:`maa_star` run."""
+
+    def __init__(self) -> None:
+        self.expanded = 0  # nodes whose children were scored
+        self.generated = 0  # children materialised
+        self.last_stage_solves = 0
+
+    def __repr__(self) -> str:
+        return (
+            f"SearchStats(expanded={self.expanded}, generated={self.generated}, "
+            f"last_stage_solves={self.last_stage_solves})"
+        )
+
+
+_RULE_CACHE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _all_rules(A: int, n_hist: int) -> np.ndarray:
+    """Every decision rule: [A^n_hist, n_hist] actions (row index = base-A digits)."""
+    key = (A, n_hist)
+    if key not in _RULE_CACHE:
+        _RULE_CACHE[key] = np.array(list(itertools.product(range(A), repeat=n_hist)), np.int64)
+    return _RULE_CACHE[key]
+
+
+def maa_star(
+    dec: DecPOMDP,
+    horizon: int,
+    max_children: int = 2_000_000,
+    stats: SearchStats | None = None,
+) -> tuple[float, JointPolicy]:
+    """The optimal joint policy over ``horizon`` stages by multi-agent A* (two agents).
+
+    See the module docstring. Raises ValueError when a node would have more than
+    ``max_children`` children (Dec-Tiger h = 5 needs 3^8 x 3^8 at stage 3).
+    """
+    _two_agents(dec, "maa_star")
+    horizon = check_count(horizon, "horizon")
+    stats = SearchStats() if stats is None else stats
+    (A1, A2), (O1, O2) = dec.action_counts, dec.observation_counts
+    S, g = dec.n_states, dec.gamma
+    P = dec.dynamics.reshape(S, A1, A2, S, O1, O2)
+    r = dec.rewards.reshape(S, A1, A2)
+    memo: dict = {}
+
+    def stage_payoff(alpha: np.ndarray, t: int) -> np.ndarray:
+        """G[x, y, a1, a2]: stage-t reward plus the Q_POMDP bound on the stages after it."""
+        G = np.einsum("sxy,sab->xyab", alpha, r)
+        rest = horizon - t - 1
+        if rest > 0:
+            nxt = np.einsum("sxy,sabtuv->xyabuvt", alpha, P)
+            fut = centralised_pomdp_value(dec, nxt.reshape(-1, S), rest, memo)
+            G = G + g * fut.reshape(nxt.shape[:-1]).sum(axis=(-2, -1))
+        return g**t * G
+
+    def child_alpha(alpha: np.ndarray, d1: np.ndarray, d2: np.ndarray) -> np.ndarray:
+        Pg = P[:, d1[:, None], d2[None, :]]  # [S, X, Y, S', O1, O2]
+        nxt = np.einsum("sxy,sxytuv->txuyv", alpha, Pg)
+        return nxt.reshape(S, alpha.shape[1] * O1, alpha.shape[2] * O2)
+
+    def solve_last(G: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        X, Y = G.shape[:2]
+        rules1 = _all_rules(A1, X)
+        M = np.zeros((len(rules1), Y, A2))
+        for x in range(X):
+            M += G[x][:, rules1[:, x], :].transpose(1, 0, 2)
+        per = M.max(axis=2).sum(axis=1)
+        k = int(np.argmax(per))
+        return float(per[k]), rules1[k], M[k].argmax(axis=1).astype(np.int64)
+
+    counter = itertools.count()
+    heap: list = []
+    # entries: (-F, tie, kind, payload); kind 0 = node to expand, 1 = cursor into sorted children,
+    # 2 = complete policy
+    root = (0, [], [], dec.mdp.initial.reshape(S, 1, 1).copy(), 0.0)
+    heapq.heappush(heap, (-np.inf, next(counter), 0, root))
+    while heap:
+        negF, _, kind, payload = heapq.heappop(heap)
+        if kind == 2:
+            value, rules1, rules2 = payload
+            return value, (rules1, rules2)
+        if kind == 1:
+            parent, k = payload
+            t, r1, r2, alpha, past, order, F, rows1, rows2, G = parent
+            idx = order[k]
+            i, j = divmod(int(idx), len(rows2))
+            d1, d2 = rows1[i], rows2[j]
+            stage = float(np.einsum("sxy,sxy->", alpha, r[:, d1[:, None], d2[None, :]])) * g**t
+            child = (t + 1, r1 + [d1], r2 + [d2], child_alpha(alpha, d1, d2), past + stage)
+            stats.generated += 1
+            heapq.heappush(heap, (-F[idx], next(counter), 0, child))
+            if k + 1 < len(order):
+                heapq.heappush(heap, (-F[order[k + 1]], next(counter), 1, (parent, k + 1)))
+            continue
+        t, r1, r2, alpha, past = payload
+        stats.expanded += 1
+        G = stage_payoff(alpha, t)
+        X, Y = alpha.shape[1:]
+        if t == horizon - 1:
+            stats.last_stage_solves += 1
+            best, d1, d2 = solve_last(G)
+            heapq.heappush(
+                heap, (-(past + best), next(counter), 2, (past + best, r1 + [d1], r2 + [d2]))
+            )
+            continue
+        rows1, rows2 = _all_rules(A1, X), _all_rules(A2, Y)
+        if len(rows1) * len(rows2) > max_children:
+            raise ValueError(
+                f"stage {t} has {len(rows1) * len(rows2):,} joint decision rules "
+                f"(max_children = {max_children:,}): horizon {horizon} is out of reach"
+            )
+        H = np.zeros((len(rows1), Y, A2))
+        for x in range(X):
+            H += G[x][:, rows1[:, x], :].transpose(1, 0, 2)
+        F = np.zeros((len(rows1), len(rows2)))
+        for y in range(Y):
+            F += H[:, y, :][:, rows2[:, y]]
+        F = (past + F).reshape(-1)
+        order = np.argsort(-F, kind="stable")
+        parent = (t, r1, r2, alpha, past, order, F, rows1, rows2, G)
+        heapq.heappush(heap, (-F[order[0]], next(counter), 1, (parent, 0)))
+    raise RuntimeError("MAA* ran out of nodes (cannot happen for a finite problem)")

@@ -1,0 +1,167 @@
+"""Dec-POMDPs (Definition 4.3): exact evaluation against trajectory enumeration, MAA* against
+brute force, and Dec-Tiger's published optimal values."""
+
+import itertools
+
+import numpy as np
+import pytest
+
+import rl
+from rl.dec_pomdp import (
+    DecPOMDP,
+    SearchStats,
+    brute_force_optimum,
+    centralised_pomdp_value,
+    dec_tiger,
+    evaluate_joint_policy,
+    joint_policy_from_function,
+    maa_star,
+    policy_tree_lines,
+    random_dec_pomdp,
+)
+
+
+def oracle_value(dec, policy, horizon):
+    """Sum over every state and joint-observation trajectory, one path at a time."""
+    n, S = dec.n_agents, dec.n_states
+    T, Z, r = dec.mdp.transitions, dec.observation_model, dec.rewards
+    obs_tuples = list(itertools.product(*[range(c) for c in dec.observation_counts]))
+
+    def rec(t, s, p, hists):
+        acts = []
+        for i in range(n):
+            k = 0
+            for o in hists[i]:
+                k = k * dec.observation_counts[i] + o
+            acts.append(int(policy[i][t][k]))
+        ja = int(np.ravel_multi_index(acts, dec.action_counts))
+        total = p * dec.gamma**t * r[s, ja]
+        if t + 1 == horizon:
+            return total
+        for s2 in range(S):
+            for jo, obs in enumerate(obs_tuples):
+                q = p * T[s, ja, s2] * Z[ja, s2, jo]
+                if q > 0:
+                    total += rec(t + 1, s2, q, [h + (o,) for h, o in zip(hists, obs, strict=True)])
+        return total
+
+    return sum(rec(0, s, dec.mdp.initial[s], [()] * n) for s in range(S))
+
+
+def random_policy(dec, horizon, rng):
+    return tuple(
+        [
+            rng.integers(0, dec.action_counts[i], dec.observation_counts[i] ** t)
+            for t in range(horizon)
+        ]
+        for i in range(dec.n_agents)
+    )
+
+
+@pytest.mark.parametrize(
+    "counts",
+    [((2, 3), (2, 2)), ((2, 2, 2), (2, 1, 3)), ((3,), (2,))],
+)
+def test_evaluation_equals_trajectory_enumeration(counts):
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        dec = random_dec_pomdp(3, *counts, seed=seed, gamma=0.9)
+        for h in (1, 2, 3):
+            pol = random_policy(dec, h, rng)
+            assert np.isclose(evaluate_joint_policy(dec, pol, h), oracle_value(dec, pol, h))
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_maa_star_equals_brute_force_on_random_problems(seed):
+    dec = random_dec_pomdp(2, (2, 2), (2, 2), seed=seed, gamma=0.95)
+    for h in (1, 2, 3):
+        v_bf, p_bf = brute_force_optimum(dec, h)
+        v_astar, p_astar = maa_star(dec, h)
+        assert np.isclose(v_bf, v_astar, atol=1e-10)
+        assert np.isclose(evaluate_joint_policy(dec, p_bf, h), v_bf)
+        assert np.isclose(evaluate_joint_policy(dec, p_astar, h), v_astar)
+
+
+def test_maa_star_equals_brute_force_with_unequal_agents():
+    dec = random_dec_pomdp(3, (3, 2), (2, 3), seed=11)
+    for h in (1, 2):
+        assert np.isclose(brute_force_optimum(dec, h)[0], maa_star(dec, h)[0])
+
+
+def test_dec_tiger_published_optimal_values():
+    tiger = dec_tiger()
+    for h, want in ((1, -2.0), (2, -4.0), (3, 5.1908)):
+        v, pol = brute_force_optimum(tiger, h)
+        assert round(v, 4) == want
+        assert np.isclose(maa_star(tiger, h)[0], v)
+    stats = SearchStats()
+    v4, pol4 = maa_star(tiger, 4, stats=stats)
+    assert round(v4, 2) == 4.80 and round(v4, 4) == 4.8028
+    assert np.isclose(evaluate_joint_policy(tiger, pol4, 4), v4)
+    assert stats.last_stage_solves >= 1
+    # the optimal h = 4 policy listens three times and opens only after three agreeing reports
+    lines = policy_tree_lines(tiger, pol4[0], 0)
+    assert lines[:3] == [
+        "t=0: listen",
+        "t=1: hear-left -> listen; hear-right -> listen",
+        "t=2: "
+        + "; ".join(
+            f"{a},{b} -> listen"
+            for a in ("hear-left", "hear-right")
+            for b in ("hear-left", "hear-right")
+        ),
+    ]
+    with pytest.raises(ValueError, match="out of reach"):
+        maa_star(tiger, 5)
+    with pytest.raises(ValueError, match="pairs of policy trees"):
+        brute_force_optimum(tiger, 4)
+
+
+def test_dec_tiger_model_matches_the_madp_file():
+    tiger = dec_tiger()
+    L = lambda a, b: tiger.joint_action((a, b))  # noqa: E731
+    r = tiger.rewards  # [s, a], s = 0 tiger-left
+    assert r[:, L("listen", "listen")].tolist() == [-2, -2]
+    assert r[:, L("open-left", "open-left")].tolist() == [-50, 20]
+    assert r[:, L("open-right", "open-right")].tolist() == [20, -50]
+    assert r[:, L("open-left", "open-right")].tolist() == [-100, -100]
+    assert r[:, L("open-left", "listen")].tolist() == [-101, 9]
+    assert r[:, L("listen", "open-right")].tolist() == [9, -101]
+    Z = tiger.observation_model
+    assert np.allclose(Z[L("listen", "listen"), 0], [0.7225, 0.1275, 0.1275, 0.0225])
+    assert np.allclose(Z[L("listen", "open-left")], 0.25)
+    assert np.allclose(tiger.mdp.transitions[:, L("open-left", "listen")], 0.5)
+    assert np.allclose(tiger.mdp.transitions[:, L("listen", "listen")], np.eye(2))
+
+
+def test_always_listen_and_centralised_bound():
+    tiger = dec_tiger()
+    listen = joint_policy_from_function(tiger, lambda i, h: 0, 3)
+    assert evaluate_joint_policy(tiger, listen, 3) == -6.0
+    # Q_POMDP (shared observations) bounds the decentralised optimum from above
+    for h in (1, 2, 3, 4):
+        bound = centralised_pomdp_value(tiger, tiger.mdp.initial, h)[0]
+        assert bound >= maa_star(tiger, h)[0] - 1e-9
+
+
+def test_validation():
+    tiger = dec_tiger()
+    with pytest.raises(ValueError, match="one table per agent"):
+        evaluate_joint_policy(tiger, ([np.array([0])],), 1)
+    with pytest.raises(ValueError, match="integer actions"):
+        evaluate_joint_policy(tiger, ([np.array([0]), np.array([0])],) * 2, 2)
+    with pytest.raises(ValueError, match="outside"):
+        evaluate_joint_policy(tiger, ([np.array([5])],) * 2, 1)
+    with pytest.raises(ValueError, match="stages"):
+        evaluate_joint_policy(tiger, ([np.array([0])],) * 2, 2)
+    mdp = rl.random_mdp(2, 4, seed=0)
+    with pytest.raises(ValueError, match="joint actions number"):
+        DecPOMDP(mdp, np.full((2, 4), 0.25), (3, 3), (2, 2))
+    with pytest.raises(ValueError, match="shape"):
+        DecPOMDP(mdp, np.full((2, 3), 1 / 3), (2, 2), (2, 2))
+    with pytest.raises(ValueError, match="sums to"):
+        DecPOMDP(mdp, np.full((2, 4), 0.3), (2, 2), (2, 2))
+    with pytest.raises(ValueError, match="two agents"):
+        maa_star(random_dec_pomdp(2, (2, 2, 2), (2, 2, 2), seed=0), 1)
+    with pytest.raises(ValueError, match="no action"):
+        tiger.joint_action(("listen", "dance"))
