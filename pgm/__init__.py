@@ -28,6 +28,7 @@ from pgm.inference.elimination import (
     variable_elimination,
 )
 from pgm.inference.gibbs_sampling import GibbsSamples, checkerboard_sweep, gibbs_sampling
+from pgm.inference.max_product import MAPResult, map_query, max_marginals
 from pgm.inference.mean_field import MeanFieldResult, mean_field
 
 __all__ = [
@@ -36,6 +37,7 @@ __all__ = [
     "GibbsDistribution",
     "GibbsSamples",
     "GridMRF",
+    "MAPResult",
     "MarkovReport",
     "MeanFieldResult",
     "UndirectedGraph",
@@ -54,7 +56,9 @@ __all__ = [
     "ising_grid",
     "log_partition_function",
     "mad_three_clique",
+    "map_query",
     "markov_properties",
+    "max_marginals",
     "mean_field",
     "mutually_assured_destruction",
     "product",

@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import math
 import string
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -81,10 +81,10 @@ def _tables(factors: Iterable[Factor], evidence: Mapping[Variable, int]) -> list
     return tables
 
 
-def _combine(
+def _check_size(
     tables: Sequence[_Table], out_vars: tuple[Variable, ...], card: Mapping[Variable, int]
-) -> _Table:
-    """The product of the tables, summed over every variable not in ``out_vars``."""
+) -> dict[Variable, None]:
+    """The variables one step joins (in order); a ValueError where the table would not fit."""
     involved = dict.fromkeys([u for t in tables for u in t.vars] + list(out_vars))
     if len(involved) > len(string.ascii_letters):
         raise ValueError(
@@ -98,6 +98,14 @@ def _combine(
             f"{MAX_TABLE_ENTRIES}): the model's induced width is too large for exact inference; "
             "use gibbs_sampling, belief_propagation or mean_field"
         )
+    return involved
+
+
+def _combine(
+    tables: Sequence[_Table], out_vars: tuple[Variable, ...], card: Mapping[Variable, int]
+) -> _Table:
+    """The product of the tables, summed over every variable not in ``out_vars``."""
+    involved = _check_size(tables, out_vars, card)
     letters = dict(zip(involved, string.ascii_letters, strict=False))
     scale = 0.0
     constant = 1.0
@@ -135,16 +143,49 @@ def _combine_in_logs(
     scale: float,
 ) -> _Table:
     """The slow, safe way for products that underflow even when scaled: all in log space."""
+    full, total = _log_product(tables, out_vars, card)
+    result = _logsumexp(total, tuple(i for i, v in enumerate(full) if v not in out_vars))
+    return _from_logs(full, result, out_vars, scale)
+
+
+def _log_product(
+    tables: Sequence[_Table], out_vars: tuple[Variable, ...], card: Mapping[Variable, int]
+) -> tuple[tuple[Variable, ...], np.ndarray]:
+    """(variables, sum_t log t.values) over every variable of the tables and ``out_vars``
+    (the scales left out; -inf at zeros)."""
     full = tuple(dict.fromkeys([v for t in tables for v in t.vars] + list(out_vars)))
     total = np.zeros([card[v] for v in full])  # out_vars no table holds stay constant (0 in logs)
     for t in tables:
-        perm = np.transpose(np.log(t.values), [t.vars.index(v) for v in full if v in t.vars])
+        with np.errstate(divide="ignore"):
+            log_t = np.log(t.values)
+        perm = np.transpose(log_t, [t.vars.index(v) for v in full if v in t.vars])
         total = total + perm.reshape([card[v] if v in t.vars else 1 for v in full])
-    result = _logsumexp(total, tuple(i for i, v in enumerate(full) if v not in out_vars))
+    return full, total
+
+
+def _from_logs(
+    full: tuple[Variable, ...], result: np.ndarray, out_vars: tuple[Variable, ...], scale: float
+) -> _Table:
+    """A log table over the variables of ``full`` that are in ``out_vars`` as a scaled
+    :class:`_Table`, its axes in ``out_vars`` order."""
     kept = [v for v in full if v in out_vars]
     result = np.transpose(result, [kept.index(v) for v in out_vars])
     m = float(result.max())
+    if not (math.isfinite(m) and math.isfinite(scale)):  # every entry zero
+        return _Table(out_vars, np.zeros(result.shape), -math.inf)
     return _Table(out_vars, np.exp(result - m), scale + m)
+
+
+def _combine_max(
+    tables: Sequence[_Table], out_vars: tuple[Variable, ...], card: Mapping[Variable, int]
+) -> _Table:
+    """The product of the tables, maximised over every variable not in ``out_vars``
+    (the max-product step). In log space, where a max needs no shift and cannot underflow."""
+    _check_size(tables, out_vars, card)
+    scale = sum(t.log_scale for t in tables)
+    full, total = _log_product(tables, out_vars, card)
+    drop = tuple(i for i, v in enumerate(full) if v not in out_vars)
+    return _from_logs(full, total.max(axis=drop) if drop else total, out_vars, scale)
 
 
 def _logsumexp(a: np.ndarray, axes: tuple[int, ...]) -> np.ndarray:
@@ -496,6 +537,25 @@ def all_marginals(
     factors = factors_of(factors, "all_marginals")
     card = cardinalities(factors)
     evidence = check_evidence(evidence, card)
+    beliefs, _ = _two_pass(factors, card, evidence, order, _combine, "all_marginals")
+    return {v: _normalised(b, card, evidence, "all_marginals") for v, b in beliefs.items()}
+
+
+Combine = Callable[[Sequence[_Table], tuple[Variable, ...], Mapping[Variable, int]], _Table]
+
+
+def _two_pass(
+    factors: Sequence[Factor],
+    card: Mapping[Variable, int],
+    evidence: Mapping[Variable, int],
+    order: Sequence[Variable] | None,
+    combine: Combine,
+    routine: str,
+) -> tuple[dict[Variable, _Table], float]:
+    """Calibrate the elimination clique tree with ``combine`` (:func:`_combine` for sum-product,
+    :func:`_combine_max` for max-product): each free variable's unnormalised belief (over its
+    own connected part of the model), in the model's variable order, and the log of the whole
+    model's total (log Z(e) for sums, log max_x prod_c phi_c(x, e) for maxima)."""
     free = [v for v in card if v not in evidence]
     if order is None:
         order = elimination_order(factors, free, exclude=evidence)
@@ -517,7 +577,7 @@ def all_marginals(
         for c in children[i]:
             parent[c] = i
         parent.append(None)
-        message = _combine([t for t, _ in involved], clique[1:], card)
+        message = combine([t for t, _ in involved], clique[1:], card)
         upward.append(message)
         if message.vars:  # an empty message is a root's total (Z of its component)
             pending.append((message, i))
@@ -525,21 +585,21 @@ def all_marginals(
             totals.append(message)
     # P(e) = 0 may show only in a part no belief sees: a fully observed factor, or a component
     # whose total is zero while another component's beliefs are fine.
-    if any(_log_total(t) == -math.inf for t in totals + [t for t, _ in pending]):
-        raise zero_probability("all_marginals", evidence)
+    log_total = sum(_log_total(t) for t in totals + [t for t, _ in pending])
+    if log_total == -math.inf:
+        raise zero_probability(routine, evidence)
     # Backward pass: from the roots (last steps) down.
     downward: dict[int, _Table] = {}
-    beliefs: dict[Variable, Factor] = {}
+    beliefs: dict[Variable, _Table] = {}
     for i in reversed(range(len(order))):
         incoming = list(potentials[i]) + [upward[c] for c in children[i]]
         if parent[i] is not None:
             incoming.append(downward[i])
         for c in children[i]:
             others = [t for t in incoming if t is not upward[c]]
-            downward[c] = _combine(others, upward[c].vars, card)
-        belief = _combine(incoming, (order[i],), card)
-        beliefs[order[i]] = _normalised(belief, card, evidence, "all_marginals")
-    return {v: beliefs[v] for v in free}
+            downward[c] = combine(others, upward[c].vars, card)
+        beliefs[order[i]] = combine(incoming, (order[i],), card)
+    return {v: beliefs[v] for v in free}, float(log_total)
 
 
 def check_possible(

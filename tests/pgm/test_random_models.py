@@ -46,6 +46,8 @@ from pgm import (
     belief_propagation,
     gibbs_sampling,
     log_partition_function,
+    map_query,
+    max_marginals,
     mean_field,
     variable_elimination,
 )
@@ -322,3 +324,39 @@ def test_gibbs_sampling_from_a_random_start_reaches_the_marginals(model, seed):
     )
     for v in model.variables:
         assert _close(s.marginal(v).values, brute_marginal(p, model.variables, [v]), GIBBS_TOL)
+
+
+@FAST
+@given(models(), st.data())
+def test_map_and_max_marginals_equal_enumeration(model, data):
+    p, log_z = brute_conditional(model)
+    variables, ev = model.variables, model.evidence
+    free = [v for v in variables if v not in ev]
+    if log_z == -math.inf:
+        with pytest.raises(ValueError, match="probability zero"):
+            map_query(model.factors, evidence=ev)
+        with pytest.raises(ValueError, match="probability zero"):
+            max_marginals(model.factors, ev)
+        return
+    best = map_query(model.factors, evidence=ev)
+    assert set(best.assignment) == set(free)
+    x = {**best.assignment, **ev}
+    found = float(p[tuple(x[v] for v in variables)])
+    assert found == pytest.approx(float(p.max()), rel=1e-9)  # a maximiser (ties: any of them)
+    assert best.probability == pytest.approx(float(p.max()), rel=1e-9)
+    assert best.log_probability == pytest.approx(math.log(p.max()), abs=1e-9)
+    m = max_marginals(model.factors, ev)
+    for v in free:
+        axes = tuple(i for i, u in enumerate(variables) if u != v)
+        want = p.max(axis=axes)
+        assert _close(m[v].values, want, 1e-9)
+        assert m[v].values[best.assignment[v]] == pytest.approx(float(p.max()), rel=1e-9)
+    if free:  # marginal MAP over a subset: the others summed out first
+        query = data.draw(st.lists(st.sampled_from(free), unique=True, min_size=1))
+        q = brute_marginal(p, variables, query)
+        got = map_query(model.factors, query, ev)
+        assert list(got.assignment) == query
+        assert float(q[tuple(got.assignment[v] for v in query)]) == pytest.approx(
+            float(q.max()), rel=1e-9
+        )
+        assert got.probability == pytest.approx(float(q.max()), rel=1e-9)
