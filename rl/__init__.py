@@ -63,3 +63,20 @@ from rl import ppo  # noqa: E402
 from rl.ppo import PPO, GymVectorEnv, MLPActorCritic, PPOConfig, compute_gae  # noqa: E402
 
 __all__ += ["PPO", "GymVectorEnv", "MLPActorCritic", "PPOConfig", "compute_gae", "ppo"]
+
+# Chapter 4 (rl.pomdp, rl.dec_pomdp): POMDPs and the Bayes filter, Dec-POMDPs solved exactly.
+from rl import dec_pomdp, pomdp  # noqa: E402
+from rl.dec_pomdp import DecPOMDP, dec_tiger, evaluate_joint_policy, maa_star  # noqa: E402
+from rl.pomdp import TabularPOMDP, bayes_filter, belief_trajectory  # noqa: E402
+
+__all__ += [
+    "DecPOMDP",
+    "TabularPOMDP",
+    "bayes_filter",
+    "belief_trajectory",
+    "dec_pomdp",
+    "dec_tiger",
+    "evaluate_joint_policy",
+    "maa_star",
+    "pomdp",
+]

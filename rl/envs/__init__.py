@@ -23,3 +23,8 @@ if "gibbs_marl/TreasureHunt-v0" not in registry:
     )
 if "gibbs_marl/GridWorld-v0" not in registry:
     register(id="gibbs_marl/GridWorld-v0", entry_point="rl.envs.gridworld:GridWorld")
+
+# The box-pushing Dec-POMDP of Examples 4.1-4.3 (a PettingZoo ParallelEnv), appended.
+from rl.envs.box_pushing import BoxPushingEnv  # noqa: E402
+
+__all__ += ["BoxPushingEnv"]
