@@ -28,6 +28,7 @@ from pgm.inference.elimination import (
     variable_elimination,
 )
 from pgm.inference.gibbs_sampling import GibbsSamples, checkerboard_sweep, gibbs_sampling
+from pgm.inference.junction_tree import JunctionTree
 from pgm.inference.max_product import MAPResult, map_query, max_marginals
 from pgm.inference.mean_field import MeanFieldResult, mean_field
 
@@ -37,6 +38,7 @@ __all__ = [
     "GibbsDistribution",
     "GibbsSamples",
     "GridMRF",
+    "JunctionTree",
     "MAPResult",
     "MarkovReport",
     "MeanFieldResult",

@@ -2,7 +2,12 @@
 
 1. Variable elimination, all 64 single-variable marginals of an 8 x 8 Ising grid: pgmpy's
    ``VariableElimination.query`` once per variable, against ours once per variable (the same
-   algorithm) and against ``all_marginals`` (elimination forwards and backwards on its clique tree).
+   algorithm) and against ``all_marginals`` (elimination forwards and backwards on its clique tree);
+   the same on a 6 x 6 grid of three-variable factors (two triangles per cell, issue 13).
+1b. Junction trees: pgmpy's ``BeliefPropagation`` (build, ``calibrate``, each marginal from a clique
+   belief) against ``pgm.JunctionTree`` (triangulate, build, calibrate, every marginal), on both
+   models. (pgmpy's ``BeliefPropagation.query`` of all variables at once, ``joint=False``, hands
+   them to one variable elimination over the joint, 32 GiB on the 8 x 8 grid: not timed.)
 2. Gibbs sampling on the largest grid pgmpy samples within a minute (its ``GibbsSampling`` builds a
    transition kernel from the full joint, so it grows as 2^(sites)): wall time to draw the same
    number of samples, ours through the generic sampler and through the checkerboard sweep.
@@ -45,8 +50,8 @@ def to_pgmpy(model: pgm.GibbsDistribution):
     net.add_nodes_from([_name(v) for v in model.variables])
     factors = []
     for f in model.factors:
-        if len(f.variables) == 2:
-            net.add_edge(_name(f.variables[0]), _name(f.variables[1]))
+        names = [_name(v) for v in f.variables]
+        net.add_edges_from((a, b) for i, a in enumerate(names) for b in names[i + 1 :])
         factors.append(
             DiscreteFactor([_name(v) for v in f.variables], list(f.cardinality), f.values.copy())
         )
@@ -63,10 +68,82 @@ def best_of(fn, repeats: int = 3) -> tuple[float, object]:
     return best, out
 
 
+def triangle_grid(n: int, seed: int = 0) -> pgm.GibbsDistribution:
+    """An n x n grid of binary sites with a random three-variable factor on each of the two
+    triangles of every cell, (r, c) (r, c+1) (r+1, c) and (r+1, c+1) (r, c+1) (r+1, c), and a
+    random unary factor on every site: a model whose factors are not all pairwise."""
+    rng = np.random.default_rng(seed)
+    factors = [
+        pgm.Factor([(r, c)], [2], rng.uniform(0.5, 2.0, 2)) for r in range(n) for c in range(n)
+    ]
+    for r in range(n - 1):
+        for c in range(n - 1):
+            for tri in (
+                [(r, c), (r, c + 1), (r + 1, c)],
+                [(r + 1, c + 1), (r, c + 1), (r + 1, c)],
+            ):
+                factors.append(pgm.Factor(tri, [2, 2, 2], rng.uniform(0.5, 2.0, (2, 2, 2))))
+    return pgm.GibbsDistribution(factors)
+
+
 def bench_elimination() -> None:
+    _bench_elimination(pgm.ising_grid(8, 8, coupling=0.4, field=0.1), "8x8 Ising grid")
+    _bench_elimination(triangle_grid(6), "6x6 grid of three-variable factors")
+
+
+def bench_junction_tree() -> None:
+    _bench_junction_tree(pgm.ising_grid(8, 8, coupling=0.4, field=0.1), "8x8 Ising grid")
+    _bench_junction_tree(triangle_grid(6), "6x6 grid of three-variable factors")
+
+
+def _bench_junction_tree(model: pgm.GibbsDistribution, label: str) -> None:
+    from pgmpy.inference import BeliefPropagation
+
+    net = to_pgmpy(model)
+    names = [_name(v) for v in model.variables]
+
+    def pgmpy_calibrate():
+        bp = BeliefPropagation(net)
+        bp.calibrate()
+        beliefs = bp.get_clique_beliefs()
+        out = {}
+        for v in names:  # each variable's marginal from one clique that holds it
+            clique = next(c for c in beliefs if v in c)
+            f = beliefs[clique].marginalize([u for u in clique if u != v], inplace=False)
+            out[v] = f.values / f.values.sum()
+        return out
+
+    t_cal, ref = best_of(pgmpy_calibrate, 2)
+    t_ours, ours = best_of(lambda: pgm.JunctionTree(model).marginals())
+    t_all, both = best_of(lambda: pgm.all_marginals(model))
+    err = max(
+        max(
+            np.abs(ours[v].values - ref[_name(v)]).max(),
+            np.abs(both[v].values - ref[_name(v)]).max(),
+        )
+        for v in model.variables
+    )
+    assert err < 1e-9, f"junction-tree marginals disagree with pgmpy by {err}"
+    jt = pgm.JunctionTree(model)
+    n = len(model.variables)
+    print(
+        f"{label}, junction tree: {len(jt.cliques)} cliques of up to "
+        f"{max(map(len, jt.cliques))} variables; all {n} marginals (results agree to {err:.1e})"
+    )
+    print(f"  pgmpy BeliefPropagation calibrate        {t_cal * 1e3:9.1f} ms")
+    print(
+        f"  pgm.JunctionTree (build + calibrate)     {t_ours * 1e3:9.1f} ms   "
+        f"{t_cal / t_ours:6.1f}x pgmpy"
+    )
+    print(
+        f"  pgm.all_marginals (elimination tree)     {t_all * 1e3:9.1f} ms   "
+        f"{t_cal / t_all:6.1f}x pgmpy"
+    )
+
+
+def _bench_elimination(model: pgm.GibbsDistribution, label: str) -> None:
     from pgmpy.inference import VariableElimination
 
-    model = pgm.ising_grid(8, 8, coupling=0.4, field=0.1)
     factors = model.factors
     ve = VariableElimination(to_pgmpy(model))
 
@@ -88,13 +165,14 @@ def bench_elimination() -> None:
         for v in model.variables
     )
     assert err < 1e-9, f"marginals disagree with pgmpy by {err}"
-    print(f"8x8 Ising grid, all 64 single-variable marginals (results agree to {err:.1e})")
-    print(f"  pgmpy VariableElimination, 64 queries   {t_pgmpy * 1e3:9.1f} ms")
+    n = len(model.variables)
+    print(f"{label}, all {n} single-variable marginals (results agree to {err:.1e})")
+    print(f"  pgmpy VariableElimination, {n} queries   {t_pgmpy * 1e3:9.1f} ms")
     print(
-        f"  pgm.variable_elimination, 64 queries    {t_ours * 1e3:9.1f} ms   {t_pgmpy / t_ours:6.1f}x pgmpy   (an order found per query, as pgmpy does)"
+        f"  pgm.variable_elimination, {n} queries    {t_ours * 1e3:9.1f} ms   {t_pgmpy / t_ours:6.1f}x pgmpy   (an order found per query, as pgmpy does)"
     )
     print(
-        f"  GibbsDistribution.marginal, 64 queries  {t_model * 1e3:9.1f} ms   "
+        f"  GibbsDistribution.marginal, {n} queries  {t_model * 1e3:9.1f} ms   "
         f"{t_pgmpy / t_model:6.1f}x pgmpy   (the model's order, found once)"
     )
     print(
@@ -247,6 +325,8 @@ def main() -> None:
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     print("== exact inference ==")
     bench_elimination()
+    print("\n== junction trees against pgmpy's BeliefPropagation ==")
+    bench_junction_tree()
     print("\n== Gibbs sampling against pgmpy ==")
     bench_sampling()
     print("\n== checkerboard sampler ==")

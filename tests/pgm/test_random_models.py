@@ -42,6 +42,7 @@ from hypothesis import strategies as st
 
 from pgm import (
     Factor,
+    JunctionTree,
     all_marginals,
     belief_propagation,
     gibbs_sampling,
@@ -360,3 +361,26 @@ def test_map_and_max_marginals_equal_enumeration(model, data):
             float(q.max()), rel=1e-9
         )
         assert got.probability == pytest.approx(float(q.max()), rel=1e-9)
+
+
+@FAST
+@given(models())
+def test_junction_tree_equals_enumeration_and_all_marginals(model):
+    p, log_z = brute_conditional(model)
+    variables, ev = model.variables, model.evidence
+    if log_z == -math.inf:
+        with pytest.raises(ValueError, match="probability zero"):
+            JunctionTree(model.factors, ev)
+        return
+    jt = JunctionTree(model.factors, ev)
+    assert jt.log_partition_function == pytest.approx(log_z, rel=1e-9, abs=1e-9)
+    for clique, belief in zip(jt.cliques, jt.clique_beliefs, strict=True):
+        assert _close(belief.aligned(clique), brute_marginal(p, variables, list(clique)), 1e-9)
+    exact = all_marginals(model.factors, ev)
+    for v, m in jt.marginals().items():
+        assert _close(m.values, exact[v].values, 1e-9)
+    for i, j in jt.edges:  # calibrated: both sides and the separator agree on S_ij
+        s = jt.separator(i, j)
+        mu = jt.separator_belief(i, j).aligned(s)
+        assert _close(jt.clique_beliefs[i].keep(s).values, mu, 1e-9)
+        assert _close(jt.clique_beliefs[j].keep(s).aligned(s), mu, 1e-9)
