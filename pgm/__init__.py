@@ -19,7 +19,16 @@ from pgm.gibbs import GibbsDistribution
 from pgm.graph import UndirectedGraph
 from pgm.grid import GridMRF
 from pgm.hammersley_clifford import hammersley_clifford
-from pgm.independence import MarkovReport, Violation, is_independent, markov_properties
+from pgm.independence import (
+    Independence,
+    Independencies,
+    MarkovReport,
+    Violation,
+    is_independent,
+    local_independencies,
+    markov_properties,
+    pairwise_independencies,
+)
 from pgm.inference.belief_propagation import BPResult, belief_propagation
 from pgm.inference.elimination import (
     all_marginals,
@@ -38,6 +47,8 @@ __all__ = [
     "GibbsDistribution",
     "GibbsSamples",
     "GridMRF",
+    "Independence",
+    "Independencies",
     "JunctionTree",
     "MAPResult",
     "MarkovReport",
@@ -56,6 +67,7 @@ __all__ = [
     "hammersley_clifford",
     "is_independent",
     "ising_grid",
+    "local_independencies",
     "log_partition_function",
     "mad_three_clique",
     "map_query",
@@ -63,6 +75,7 @@ __all__ = [
     "max_marginals",
     "mean_field",
     "mutually_assured_destruction",
+    "pairwise_independencies",
     "product",
     "variable_elimination",
 ]

@@ -390,3 +390,77 @@ def markov_properties(
         global_counterexample=found["global"],
         atol=float(atol),
     )
+
+
+# -- independence statements a graph asserts, as a list to print (pgmpy's get_local_independencies)
+
+
+@dataclass(frozen=True)
+class Independence:
+    """One statement X ⟂ Y | Z over sets of variables, printed as pgmpy prints it."""
+
+    event1: tuple[Variable, ...]
+    event2: tuple[Variable, ...]
+    given: tuple[Variable, ...] = ()
+
+    def __str__(self) -> str:
+        def names(vs: tuple[Variable, ...]) -> str:
+            return ", ".join(map(str, vs))
+
+        given = f" | {names(self.given)}" if self.given else ""
+        return f"({names(self.event1)} ⟂ {names(self.event2)}{given})"
+
+    def holds_in(self, joint: Factor | GibbsDistribution, atol: float = 1e-9) -> bool:
+        """Whether the distribution satisfies it (:func:`is_independent`)."""
+        return is_independent(joint, self.event1, self.event2, self.given, atol=atol)
+
+
+class Independencies(list):
+    """A list of :class:`Independence` statements that prints one per line."""
+
+    def __str__(self) -> str:
+        return "\n".join(map(str, self))
+
+    def holds_in(self, joint: Factor | GibbsDistribution, atol: float = 1e-9) -> bool:
+        """Whether the distribution satisfies every statement."""
+        return all(s.holds_in(joint, atol) for s in self)
+
+    def failures(self, joint: Factor | GibbsDistribution, atol: float = 1e-9) -> Independencies:
+        """The statements the distribution violates."""
+        return Independencies(s for s in self if not s.holds_in(joint, atol))
+
+
+def _graph_of(model: UndirectedGraph | GibbsDistribution) -> UndirectedGraph:
+    if isinstance(model, UndirectedGraph):
+        return model
+    if isinstance(model, GibbsDistribution):
+        return model.markov_network()
+    raise TypeError(f"expected an UndirectedGraph or a GibbsDistribution; got {model!r}")
+
+
+def local_independencies(model: UndirectedGraph | GibbsDistribution) -> Independencies:
+    """The local Markov property's statements (Definition 2.5), X_i ⟂ X_{V minus (N_i + i)} | X_{N_i}
+    for every vertex i with something outside its neighbourhood; pgmpy's
+    ``MarkovNetwork.get_local_independencies``. A model stands for its Markov network.
+
+    >>> chain = UndirectedGraph(list("ABCD"), [("A", "B"), ("B", "C"), ("C", "D")])
+    >>> print(local_independencies(chain))
+    (A ⟂ C, D | B)
+    (B ⟂ D | A, C)
+    (C ⟂ A | B, D)
+    (D ⟂ A, B | C)
+    >>> from pgm.examples import mutually_assured_destruction
+    >>> local_independencies(mutually_assured_destruction())   # a triangle asserts nothing
+    []
+    """
+    return Independencies(Independence(*t) for t in local_triples(_graph_of(model)))
+
+
+def pairwise_independencies(model: UndirectedGraph | GibbsDistribution) -> Independencies:
+    """The pairwise Markov property's statements (Definition 2.6): X_i ⟂ X_j | X_{V minus {i, j}}
+    for every non-adjacent pair.
+
+    >>> print(pairwise_independencies(UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])))
+    (A ⟂ C | B)
+    """
+    return Independencies(Independence(*t) for t in pairwise_triples(_graph_of(model)))

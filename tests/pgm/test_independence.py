@@ -7,9 +7,21 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pgm import Factor, GibbsDistribution, UndirectedGraph
+from pgm import (
+    Factor,
+    GibbsDistribution,
+    UndirectedGraph,
+    local_independencies,
+    pairwise_independencies,
+)
 from pgm.examples import mutually_assured_destruction
-from pgm.independence import independence_violation, is_independent, markov_properties
+from pgm.independence import (
+    Independence,
+    independence_violation,
+    is_independent,
+    local_triples,
+    markov_properties,
+)
 
 SETTINGS = settings(max_examples=40, deadline=None)
 
@@ -255,3 +267,25 @@ def test_markov_properties_errors():
         markov_properties(mad, mad.markov_network(), max_vertices=2)
     with pytest.raises(TypeError, match="UndirectedGraph"):
         markov_properties(mad, [("A", "B")])
+
+
+def test_local_independencies_print_like_pgmpy_and_hold_in_a_gibbs_distribution():
+    """pgmpy 1.1.2's get_local_independencies on the chain A - B - C - D prints exactly this."""
+    chain = UndirectedGraph(list("ABCD"), [("A", "B"), ("B", "C"), ("C", "D")])
+    local = local_independencies(chain)
+    assert str(local) == "(A ⟂ C, D | B)\n(B ⟂ D | A, C)\n(C ⟂ A | B, D)\n(D ⟂ A, B | C)"
+    assert [(s.event1, s.event2, s.given) for s in local] == local_triples(chain)
+    assert str(Independence(("A",), ("B",))) == "(A ⟂ B)"
+    rng = np.random.default_rng(0)
+    P = GibbsDistribution(
+        Factor([u, v], [2, 2], rng.uniform(0.5, 2.0, (2, 2))) for u, v in chain.edges
+    )
+    assert local_independencies(P) == local  # a model stands for its Markov network
+    assert local.holds_in(P) and pairwise_independencies(P).holds_in(P)
+    # the chain's statements fail in Example 2.1 (a triangle), which asserts none itself
+    mad = mutually_assured_destruction()
+    assert local_independencies(mad) == []
+    on_chain = local_independencies(UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")]))
+    assert [str(s) for s in on_chain.failures(mad)] == ["(A ⟂ C | B)", "(C ⟂ A | B)"]
+    with pytest.raises(TypeError, match="UndirectedGraph or a GibbsDistribution"):
+        local_independencies([("A", "B")])
