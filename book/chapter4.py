@@ -1,0 +1,541 @@
+"""Chapter 4 of the report, run: POMDPs and the Bayes filter, Dec-POMDPs, and box pushing.
+
+``python -m book.chapter4`` prints each check of Chapter 4 beside the report's value (✓ where they
+agree, ERRATUM where the report is wrong and why):
+
+* Section 4.1: the drunk treasure hunter of Example 3.1 with a noisy sensor (he reads his cell
+  correctly with probability p = 0.8), his belief over the 2 x 2 grid along a sampled episode by
+  the Bayes filter of Definition 4.2, checked against the posterior obtained by enumerating every
+  state trajectory.
+* Section 4.2: Dec-Tiger (Definition 4.3; the MADP toolbox's rewards), solved exactly: brute force
+  over policy-tree pairs and MAA* (``rl.dec_pomdp``), against the published optimal values, with
+  the time each horizon took; and the joint policy that two independent REINFORCE learners find.
+* Examples 4.1-4.3: the box-pushing environment (``rl.envs.BoxPushingEnv``): its rewards against
+  the printed ones, the report's contradictions, and a short credit-assignment experiment
+  (independent learners under the global reward, local rewards, and local rewards with
+  communication; the table comes from the runs, ``--episodes`` sets their length).
+
+It writes ``runs/chapter4.rrd``: the hunter's belief step by step (timeline ``step``), one
+box-pushing episode, and the experiment's learning curves. Open it with ``rerun runs/chapter4.rrd``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import time
+from pathlib import Path
+
+import numpy as np
+
+from book.common import Checks, runs_dir
+from flocking.render import start_recording
+from rl.dec_pomdp import (
+    brute_force_optimum,
+    centralised_pomdp_value,
+    dec_tiger,
+    evaluate_joint_policy,
+    maa_star,
+    policy_tree_lines,
+)
+from rl.envs.box_pushing import _MOVES, CELL_VALUES, DIRECTIONS, BoxPushingEnv
+from rl.pomdp import belief_trajectory, condition_belief, noisy_treasure_hunt, sample_episode
+
+R1, R2 = "robot_1", "robot_2"
+
+
+# ---------------------------------------------------------------------------------- Section 4.1
+def brute_force_posterior(pomdp, actions, observations) -> np.ndarray:
+    """P(S_T | history) by summing over every state trajectory (the oracle for the filter)."""
+    mdp = pomdp.mdp
+    T, Z, S = mdp.transitions, pomdp.sensor(), pomdp.n_states
+    post = np.zeros(S)
+    for traj in itertools.product(range(S), repeat=len(actions) + 1):
+        p = mdp.initial[traj[0]]
+        for t, (a, o) in enumerate(zip(actions, observations, strict=True)):
+            s, s2 = traj[t], traj[t + 1]
+            p *= (float(s == s2) if mdp.terminal[s] else T[s, a, s2]) * Z[s2, o]
+        post[traj[-1]] += p
+    return post / post.sum()
+
+
+def belief_section(book: Checks, accuracy: float = 0.8, seed: int = 4):
+    book.section(f"Section 4.1: the drunk treasure hunter with a noisy sensor (p = {accuracy})")
+    pomdp = noisy_treasure_hunt(accuracy)
+    mdp = pomdp.mdp
+    # he walks down, then right (the optimal plan from (1,1)), and keeps trying "right"
+    plan = [mdp.action_index(a) for a in ("down", "right", "right", "down", "right", "right")]
+    states, actions, obs = sample_episode(pomdp, lambda t: plan[t], steps=len(plan), seed=seed)
+    beliefs = belief_trajectory(pomdp, mdp.initial, actions, obs)
+    for t in range(len(beliefs)):
+        where = f"true {mdp.states[states[t]]}" + (
+            f", reads {pomdp.observations[obs[t - 1]]} after '{mdp.actions[actions[t - 1]]}'"
+            if t
+            else ""
+        )
+        book.show(f"b_{t}  ({where})", np.round(beliefs[t], 4).tolist())
+    book.compare("b_0 = lambda (Definition 4.2)", beliefs[0].tolist(), mdp.initial.tolist())
+    oracle = [brute_force_posterior(pomdp, actions[:t], obs[:t]) for t in range(1, len(beliefs))]
+    book.compare(
+        "Bayes filter = posterior over every state trajectory",
+        bool(np.allclose(beliefs[1:], oracle, atol=1e-12)),
+        True,
+    )
+    book.compare(
+        "every b_t is a distribution",
+        bool(np.allclose(beliefs.sum(1), 1) and beliefs.min() >= 0),
+        True,
+    )
+    # Definition 4.2 conditions on o_0 but sets b_0 = lambda: with a uniform start and o_0 read
+    # at (1,1), the posterior of (1,1) is 0.8, not lambda's 0.25.
+    b0 = condition_belief(pomdp, np.full(4, 0.25), (1, 1))
+    book.compare(
+        "b_0((1,1)) given o_0 = (1,1), uniform lambda",
+        round(float(b0[0]), 4),
+        0.25,
+        note="Definition 4.2's history h_t = (o_0, a_0, ..., o_t, a_{t-1}) contains o_0, yet it sets "
+        "b_0 = lambda; conditioning on o_0 gives eta Z(o_0|s) lambda(s) (rl.pomdp's "
+        "belief_trajectory(initial_observation=...)). Its prose conditions on O_1..O_t and "
+        "A_1..A_{t-1}, leaving out a_0, which the filter's first step needs",
+    )
+    return states, actions, obs, beliefs, pomdp
+
+
+# ---------------------------------------------------------------------------------- Section 4.2
+def tiger_section(book: Checks, max_horizon: int = 4, learner_updates: int = 400) -> dict:
+    book.section("Section 4.2: Dec-Tiger solved exactly (MADP dectiger.dpomdp, accuracy 0.85)")
+    tiger = dec_tiger()
+    book.show(
+        "note",
+        "Dec-Tiger's observations depend on the joint action (opening a door resets the tiger and "
+        "makes hearing uninformative): Definition 4.3's Z(o | s) is the special case; rl.dec_pomdp "
+        "takes Z(o | s', a) as Oliehoek and Amato (2016) do",
+    )
+    published = {1: -2.0, 2: -4.0, 3: 5.19, 4: 4.80}
+    out = {}
+    for h in range(1, max_horizon + 1):
+        t0 = time.perf_counter()
+        v, pol = maa_star(tiger, h)
+        dt = time.perf_counter() - t0
+        book.compare(f"Dec-Tiger optimal value, h = {h} (published)", round(v, 2), published[h])
+        book.show(f"  MAA* h = {h}: value, seconds", f"{v:.4f}   {dt:.3f} s")
+        bound = centralised_pomdp_value(tiger, tiger.mdp.initial, h)[0]
+        book.show(f"  Q_POMDP upper bound (shared observations), h = {h}", round(float(bound), 4))
+        out[h] = (v, pol, dt)
+    for h in (2, 3):
+        t0 = time.perf_counter()
+        v_bf, _ = brute_force_optimum(tiger, h)
+        dt = time.perf_counter() - t0
+        book.compare(
+            f"brute force over tree pairs = MAA*, h = {h}", round(v_bf, 9), round(out[h][0], 9)
+        )
+        book.show(f"  brute force h = {h}: seconds", f"{dt:.3f} s")
+    try:
+        maa_star(tiger, max_horizon + 1)
+    except ValueError as err:
+        book.show(f"h = {max_horizon + 1}", str(err))
+    h = max_horizon
+    for i in range(2):
+        for line in policy_tree_lines(tiger, out[h][1][i], i):
+            book.show(f"  optimal h = {h}, agent {i + 1}", line)
+    learned, curve = independent_learners(tiger, 3, updates=learner_updates, seed=0)
+    v_learn = evaluate_joint_policy(tiger, learned, 3)
+    book.show("independent REINFORCE learners, h = 3: exact value of their greedy policies",
+              round(v_learn, 4))  # fmt: skip
+    book.show("  the optimum, h = 3", round(out[3][0], 4))
+    for i in range(2):
+        for line in policy_tree_lines(tiger, learned[i], i):
+            book.show(f"  learned, agent {i + 1}", line)
+    return {"values": out, "learner_curve": curve, "learner_value": v_learn}
+
+
+def independent_learners(tiger, horizon: int, updates: int, seed: int, batch: int = 256):
+    """Two independent REINFORCE learners on Dec-Tiger: each a softmax table over its own
+    observation histories, updated from the shared return of sampled episodes (no critic, a mean
+    baseline). Returns their greedy tables and the mean return per update."""
+    rng = np.random.default_rng(seed)
+    A, O = 3, 2
+    n_hist = [O**t for t in range(horizon)]
+    offsets = np.concatenate([[0], np.cumsum(n_hist)])
+    theta = [np.zeros((offsets[-1], A)) for _ in range(2)]
+    T, Z, r = tiger.mdp.transitions, tiger.observation_model, tiger.rewards
+    curve = []
+    for _ in range(updates):
+        s = rng.choice(2, size=batch, p=tiger.mdp.initial)
+        hist = np.zeros((2, batch), dtype=np.int64)
+        G = np.zeros(batch)
+        taken = [[], []]
+        for t in range(horizon):
+            acts = []
+            for i in range(2):
+                row = offsets[t] + hist[i]
+                logits = theta[i][row]
+                p = np.exp(logits - logits.max(1, keepdims=True))
+                p /= p.sum(1, keepdims=True)
+                a = (rng.random(batch)[:, None] > np.cumsum(p, 1)).sum(1)
+                acts.append(a)
+                taken[i].append((row, a, p))
+            ja = acts[0] * A + acts[1]
+            G += r[s, ja]
+            s2 = (rng.random(batch)[:, None] > np.cumsum(T[s, ja], 1)).sum(1)
+            jo = (rng.random(batch)[:, None] > np.cumsum(Z[ja, s2], 1)).sum(1)
+            hist = hist * O + np.stack([jo // O, jo % O])
+            s = s2
+        adv = G - G.mean()
+        for i in range(2):
+            grad = np.zeros_like(theta[i])
+            for row, a, p in taken[i]:
+                g = -p * adv[:, None]
+                g[np.arange(batch), a] += adv
+                np.add.at(grad, row, g)
+            theta[i] += 0.5 * grad / batch / 10.0
+        curve.append(float(G.mean()))
+    greedy = tuple(
+        [theta[i][offsets[t] : offsets[t + 1]].argmax(1).astype(np.int64) for t in range(horizon)]
+        for i in range(2)
+    )
+    return greedy, np.array(curve)
+
+
+# ---------------------------------------------------------------------------- Examples 4.1-4.3
+def _place(env, r1, r2, small, big):
+    env.reset(seed=0)
+    env.robots = np.array([r1, r2], dtype=np.int64)
+    env.small = None if small is None else np.array(small, dtype=np.int64)
+    env.big = None if big is None else np.array(big, dtype=np.int64)
+    return env
+
+
+def box_pushing_section(book: Checks) -> None:
+    book.section("Examples 4.1-4.3: box pushing (rl.envs.BoxPushingEnv)")
+    UP, DOWN, LEFT, RIGHT = range(4)
+    env = _place(BoxPushingEnv(), (3, 3), (1, 5), (4, 3), (2, 1))
+    _, rew, *_ = env.step({R1: RIGHT, R2: UP})
+    book.compare("Example 4.1: small box on goal (global)", rew[R1], 40.0)
+    book.compare(
+        "Example 4.1: R1 wanders while R2 delivers the small box: R1's reward",
+        _place(BoxPushingEnv(), (1, 5), (3, 3), (4, 3), (2, 1)).step({R1: UP, R2: RIGHT})[1][R1],
+        40.0,
+    )
+    local = _place(BoxPushingEnv(reward="local"), (1, 5), (3, 3), (4, 3), (2, 1))
+    _, rew_local, *_ = local.step({R1: UP, R2: RIGHT})
+    book.show(
+        "  the same step under Example 4.2's local rewards: R1, R2", [rew_local[R1], rew_local[R2]]
+    )
+    env = _place(BoxPushingEnv(), (3, 3), (3, 4), None, (4, 3))
+    _, rew, term, *_ = env.step({R1: RIGHT, R2: RIGHT})
+    book.compare("Example 4.1: big box on goal (both push from the same side)", rew[R1], 100.0)
+    env = _place(BoxPushingEnv(), (2, 2), (4, 2), (5, 5), (2, 4))
+    _, rew, *_ = env.step({R1: RIGHT, R2: LEFT})
+    book.compare("Example 4.1: robots collide", rew[R1], -5.0)
+    _, rew, *_ = env.step({R1: UP, R2: DOWN})
+    book.compare("Example 4.1: otherwise", rew[R1], -1.0)
+    env = _place(BoxPushingEnv(reward="local"), (2, 3), (1, 5), (3, 3), (2, 1))
+    _, rew, *_ = env.step({R1: RIGHT, R2: UP})
+    book.compare("Example 4.2: R_i when robot i moves the small box towards the goal", rew[R1], 0.8)
+    book.compare("Example 4.2: the other robot meanwhile", rew[R2], -1.0)
+    env = _place(BoxPushingEnv(reward="local"), (3, 3), (3, 4), None, (4, 3))
+    _, rew_l, *_ = env.step({R1: RIGHT, R2: RIGHT})
+    book.compare("Example 4.2: big box on goal, R_i", rew_l[R1], 100.0)
+    book.compare(
+        "Example 4.2: R_1 + R_2 = R (big box on goal)",
+        rew_l[R1] + rew_l[R2],
+        100.0,
+        note="Example 4.2 says the local rewards are summed to give the global reward; the "
+        "printed R_i sum to 200 on the big box, -2 for an ordinary step (R: -1) and 0.8 - 1 = -0.2 "
+        "when the small box reaches the goal (R: 40). The sum is a different reward, not Example "
+        "4.1's",
+    )
+    env = BoxPushingEnv()
+    book.compare(
+        "p(i, up) - x_i with (1,1) the top-left cell",
+        tuple(int(v) for v in _MOVES[DIRECTIONS.index("up")]),
+        (0, 1),
+        note="Example 4.1 puts (1,1) at the top left and (5,5) at the bottom right, so y grows "
+        "downwards, yet p(i, up) = (x_i, y_i + 1): that is the cell below. We keep the top-left "
+        "origin and move up to (x_i, y_i - 1) (and read p(i, left) = (x_i - 1, y) as y_i)",
+    )
+    env = _place(BoxPushingEnv(), (3, 4), (1, 1), (5, 5), (2, 3))
+    book.compare(
+        "o_{i,left} beside the big box's bottom half",
+        CELL_VALUES[int(env._observe()[R1][2])],
+        "nothing",
+        note="Example 4.1's cases test p(i,d) = x_BB, the top half only, so the bottom half of BB "
+        "would read 'nothing'; we read BB on both halves",
+    )
+    env = _place(BoxPushingEnv(), (3, 3), (3, 2), (5, 5), (2, 4))
+    book.compare(
+        "o_{i,up} with the other robot in that cell",
+        CELL_VALUES[int(env._observe()[R1][0])],
+        "nothing",
+        note="Example 4.1's O_i has no 'robot' value, but Example 4.2 says a robot knows where the "
+        "other is when it is adjacent and Example 4.3 lists 'robot' among the values; we observe it",
+    )
+    # what the only layout consistent with "the top half" implies for reachability
+    rows = []
+    for seed in range(2000):
+        env.reset(seed=seed)
+        rows.append(env.big[1] == env.goal[1])
+    book.show(
+        "initial states whose big box starts in G's row (the only ones it can reach G from)",
+        f"{np.mean(rows):.3f}",
+    )
+
+
+# --------------------------------------------------------------- the credit-assignment experiment
+def _features(obs: np.ndarray, nvec: np.ndarray) -> np.ndarray:
+    """One-hot of each observation component, concatenated."""
+    offs = np.concatenate([[0], np.cumsum(nvec)[:-1]])
+    x = np.zeros(int(nvec.sum()))
+    x[offs + obs] = 1.0
+    return x
+
+
+def train_independent(
+    setting: str,
+    episodes: int,
+    seed: int,
+    lr: float = 0.1,
+    batch: int = 10,
+    gamma: float = 0.95,
+    eval_episodes: int = 200,
+) -> dict:
+    """Two independent REINFORCE learners on box pushing, each on its own observation and its
+    own reward signal: a linear softmax on one-hot observation features, updated every ``batch``
+    episodes with the discounted reward-to-go, normalised over the batch (the baseline).
+
+    ``setting`` is "global" (Example 4.1's reward), "local" (Example 4.2's) or "local+comm"
+    (Example 4.3's observations). The evaluation always scores Example 4.1's global reward, on
+    unseen starts, sampling actions.
+    """
+    reward = "global" if setting == "global" else "local"
+    comm = setting == "local+comm"
+    env = BoxPushingEnv(reward=reward, communication=comm, seed=seed)
+    nvec = env.observation_space(R1).nvec
+    rng = np.random.default_rng(seed)
+    W = [np.zeros((int(nvec.sum()), 4)) for _ in range(2)]
+    buffer: list[list] = [[], []]
+    curve = []
+
+    def act(i: int, obs: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+        x = _features(obs, nvec)
+        z = x @ W[i]
+        p = np.exp(z - z.max())
+        p /= p.sum()
+        return int(rng.choice(4, p=p)), x, p
+
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed * 100_000 + ep)
+        traj: list[list] = [[], []]
+        rewards: list[list] = [[], []]
+        while env.agents:
+            step = {}
+            for i, a in enumerate((R1, R2)):
+                ai, x, p = act(i, obs[a])
+                step[a] = ai
+                traj[i].append((x, ai, p))
+            obs, rew, *_ = env.step(step)
+            for i, a in enumerate((R1, R2)):
+                rewards[i].append(rew[a])
+        for i in range(2):
+            g, G = 0.0, np.zeros(len(rewards[i]))
+            for t in range(len(G) - 1, -1, -1):
+                g = rewards[i][t] + gamma * g
+                G[t] = g
+            buffer[i] += [(x, ai, p, gt) for (x, ai, p), gt in zip(traj[i], G, strict=True)]
+        curve.append(float(sum(rewards[0])))
+        if (ep + 1) % batch == 0:
+            for i in range(2):
+                X = np.array([b[0] for b in buffer[i]])
+                A = np.array([b[1] for b in buffer[i]])
+                P = np.array([b[2] for b in buffer[i]])
+                Gs = np.array([b[3] for b in buffer[i]])
+                adv = (Gs - Gs.mean()) / (Gs.std() + 1e-8)
+                grad = -P * adv[:, None]
+                grad[np.arange(len(A)), A] += adv
+                W[i] += lr * X.T @ grad / len(A)
+            buffer = [[], []]
+    ev = BoxPushingEnv(reward="global", communication=comm)
+    big = small = coll = pushes = 0
+    ret = []
+    for k in range(eval_episodes):
+        obs, _ = ev.reset(seed=10**7 + k)
+        g = 0.0
+        while ev.agents:
+            obs, rew, _, _, info = ev.step({a: act(i, obs[a])[0] for i, a in enumerate((R1, R2))})
+            g += rew[R1]
+            big += info[R1]["big_delivered"]
+            small += info[R1]["small_delivered"]
+            coll += info[R1]["collision"]
+            pushes += info[R1]["pushed_small"] + info[R2]["pushed_small"]
+        ret.append(g)
+    n = eval_episodes
+    return {
+        "big_rate": big / n,
+        "small_per_ep": small / n,
+        "pushes_per_ep": pushes / n,
+        "collisions_per_ep": coll / n,
+        "global_return": float(np.mean(ret)),
+        "curve": np.array(curve),
+    }
+
+
+def experiment_section(book: Checks, episodes: int, seeds: int) -> dict:
+    book.section(
+        f"Examples 4.1-4.3: independent learners, {episodes} training episodes x {seeds} seeds"
+    )
+    results = {}
+    header = (
+        f"  {'setting':<12} {'big box rate':>12} {'small/ep':>9} {'pushes/ep':>10} "
+        f"{'collisions/ep':>14} {'return':>8}"
+    )
+    rows = [header]
+    for setting in ("random", "global", "local", "local+comm"):
+        runs = [
+            train_independent("global" if setting == "random" else setting,
+                              0 if setting == "random" else episodes, seed)
+            for seed in range(seeds)
+        ]  # fmt: skip
+        results[setting] = runs
+        m = {k: np.mean([r[k] for r in runs]) for k in runs[0] if k != "curve"}
+        rows.append(
+            f"  {setting:<12} {m['big_rate']:>12.3f} {m['small_per_ep']:>9.3f} "
+            f"{m['pushes_per_ep']:>10.3f} "
+            f"{m['collisions_per_ep']:>14.3f} {m['global_return']:>8.2f}"
+        )
+    print("\n".join(rows))
+    print(
+        "  (evaluation: 200 episodes per seed on unseen starts, actions sampled, scored with "
+        "Example 4.1's global reward; pushes/ep counts Example 4.2's 'moved the small box towards "
+        "the goal', both robots; 'random' is the untrained uniform policy)"
+    )
+    book.show(
+        "note",
+        "a robot observes only its four neighbouring cells: nothing tells it where G is, so no "
+        "policy on these observations can steer a box to G except by chance and the walls. Compare "
+        "each trained row with 'random': in this short run they are within noise of it. Longer "
+        "runs we tried (4000 episodes, lr 0.3, one seed) made the robots collide less under both "
+        "rewards but push the small box no more often and deliver no big box: these runs do not "
+        "bear out the report's argument that local rewards (and communication) fix the "
+        "credit-assignment problem here",
+    )
+    return results
+
+
+# ------------------------------------------------------------------------------------ recording
+def write_recording(path: Path, belief, tiger, experiment) -> Path:
+    import rerun as rr
+    import rerun.blueprint as rrb
+
+    blueprint = rrb.Blueprint(
+        rrb.Vertical(
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin="/belief", name="treasure hunter's belief b_t"),
+                rrb.Spatial2DView(origin="/box_pushing", name="box pushing episode"),
+            ),
+            rrb.Horizontal(
+                rrb.TimeSeriesView(origin="/dec_tiger", name="Dec-Tiger independent learners"),
+                rrb.TimeSeriesView(origin="/training", name="box pushing: robot 1's return"),
+            ),
+        ),
+        rrb.TimePanel(state="collapsed"),
+    )
+    rec = start_recording("gibbs_marl_chapter4", path, blueprint)
+    states, actions, obs, beliefs, pomdp = belief
+    centers = np.array([[c, r] for r, c in pomdp.mdp.states], dtype=float)
+    for t, b in enumerate(beliefs):
+        rec.set_time("step", sequence=t)
+        shade = (255 * (1 - b)).astype(np.uint8)
+        colors = np.stack([shade, shade, np.full(4, 255, np.uint8), np.full(4, 255, np.uint8)], 1)
+        rec.log(
+            "belief/cells",
+            rr.Boxes2D(
+                centers=centers,
+                half_sizes=[[0.48, 0.48]] * 4,
+                colors=colors,
+                labels=[f"{s}: {p:.3f}" for s, p in zip(pomdp.mdp.states, b, strict=True)],
+            ),
+        )
+        rec.log(
+            "belief/true_state",
+            rr.Points2D([centers[states[t]]], radii=0.08, colors=[[200, 30, 30]]),
+        )
+    env = BoxPushingEnv(seed=3)
+    env.reset()
+    rng = np.random.default_rng(0)
+    t = 0
+    while True:
+        rec.set_time("step", sequence=t)
+        cells = [tuple(env.goal)] + ([] if env.small is None else [tuple(env.small)])
+        cells += env._big_cells()
+        kinds = ["G"] + ([] if env.small is None else ["b"]) + ["B"] * len(env._big_cells())
+        palette = {"G": [60, 180, 60], "b": [200, 150, 60], "B": [140, 90, 40]}
+        rec.log(
+            "box_pushing/cells",
+            rr.Boxes2D(
+                centers=np.array(cells, dtype=float),
+                half_sizes=[[0.45, 0.45]] * len(cells),
+                colors=[palette[k] for k in kinds],
+                labels=kinds,
+            ),
+        )
+        rec.log(
+            "box_pushing/robots",
+            rr.Points2D(env.robots.astype(float), radii=0.3, labels=["1", "2"],
+                        colors=[[40, 90, 220], [220, 60, 160]]),
+        )  # fmt: skip
+        if not env.agents:
+            break
+        env.step({R1: int(rng.integers(4)), R2: int(rng.integers(4))})
+        t += 1
+    curve = tiger["learner_curve"]
+    rec.send_columns(
+        "dec_tiger/mean_return",
+        indexes=[rr.TimeColumn("update", sequence=np.arange(len(curve)))],
+        columns=rr.Scalars.columns(scalars=curve),
+    )
+    for setting, runs in experiment.items():
+        for seed, run in enumerate(runs):
+            if len(run["curve"]) == 0:
+                continue
+            c = np.convolve(run["curve"], np.ones(20) / 20, mode="valid")
+            rec.send_columns(
+                f"training/{setting.replace('+', '_')}/seed_{seed}",
+                indexes=[rr.TimeColumn("episode", sequence=np.arange(len(c)))],
+                columns=rr.Scalars.columns(scalars=c),
+            )
+    rec.log(
+        "description",
+        rr.TextDocument(
+            "Chapter 4: the noisy treasure hunter's belief (Definition 4.2) along a sampled "
+            "episode (red dot: the true state), a box-pushing episode under random actions, and "
+            "learning curves (Dec-Tiger independent learners; box pushing, 20-episode means)."
+        ),
+        static=True,
+    )
+    rec.flush()
+    rec.disconnect()
+    return path
+
+
+def main(argv: list[str] | None = None) -> Checks:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=None, help="recording path")
+    parser.add_argument("--episodes", type=int, default=500, help="training episodes per run")
+    parser.add_argument("--seeds", type=int, default=2, help="training seeds per setting")
+    parser.add_argument("--tiger-horizon", type=int, default=4)
+    args = parser.parse_args(argv)
+    book = Checks("Chapter 4")
+    belief = belief_section(book)
+    tiger = tiger_section(book, args.tiger_horizon)
+    box_pushing_section(book)
+    experiment = experiment_section(book, args.episodes, args.seeds)
+    rrd = args.out if args.out is not None else runs_dir() / "chapter4.rrd"
+    write_recording(rrd, belief, tiger, experiment)
+    print(f"\nwrote {rrd}")
+    book.summary()
+    return book
+
+
+if __name__ == "__main__":
+    main()
