@@ -138,15 +138,22 @@ def tiger_section(book: Checks, max_horizon: int = 4, learner_updates: int = 400
     for i in range(2):
         for line in policy_tree_lines(tiger, out[h][1][i], i):
             book.show(f"  optimal h = {h}, agent {i + 1}", line)
-    learned, curve = independent_learners(tiger, 3, updates=learner_updates, seed=0)
-    v_learn = evaluate_joint_policy(tiger, learned, 3)
-    book.show("independent REINFORCE learners, h = 3: exact value of their greedy policies",
-              round(v_learn, 4))  # fmt: skip
-    book.show("  the optimum, h = 3", round(out[3][0], 4))
-    for i in range(2):
-        for line in policy_tree_lines(tiger, learned[i], i):
-            book.show(f"  learned, agent {i + 1}", line)
-    return {"values": out, "learner_curve": curve, "learner_value": v_learn}
+    curves, learned_values = {}, {}
+    for h in (3, 4):
+        for seed in range(3):
+            learned, curve = independent_learners(tiger, h, updates=learner_updates, seed=seed)
+            v_learn = evaluate_joint_policy(tiger, learned, h)
+            curves[(h, seed)], learned_values[(h, seed)] = curve, v_learn
+            book.show(
+                f"independent REINFORCE learners, h = {h}, seed {seed}: exact value of their "
+                "greedy joint policy",
+                f"{v_learn:.4f}   (optimum {out[h][0]:.4f})",
+            )
+            if h == 4 and v_learn < out[h][0] - 1e-9:
+                for i in range(2):
+                    for line in policy_tree_lines(tiger, learned[i], i):
+                        book.show(f"  learned, seed {seed}, agent {i + 1}", line)
+    return {"values": out, "learner_curves": curves, "learner_values": learned_values}
 
 
 def independent_learners(tiger, horizon: int, updates: int, seed: int, batch: int = 256):
@@ -488,12 +495,12 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
             break
         env.step({R1: int(rng.integers(4)), R2: int(rng.integers(4))})
         t += 1
-    curve = tiger["learner_curve"]
-    rec.send_columns(
-        "dec_tiger/mean_return",
-        indexes=[rr.TimeColumn("update", sequence=np.arange(len(curve)))],
-        columns=rr.Scalars.columns(scalars=curve),
-    )
+    for (h, seed), curve in tiger["learner_curves"].items():
+        rec.send_columns(
+            f"dec_tiger/h{h}/seed_{seed}",
+            indexes=[rr.TimeColumn("update", sequence=np.arange(len(curve)))],
+            columns=rr.Scalars.columns(scalars=curve),
+        )
     for setting, runs in experiment.items():
         for seed, run in enumerate(runs):
             if len(run["curve"]) == 0:

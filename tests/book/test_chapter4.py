@@ -48,6 +48,6 @@ def test_chapter4_checks_errata_table_and_recording(tmp_path, capsys):
     assert rows["/belief/cells"] == 7  # b_0 .. b_6
     assert rows["/belief/true_state"] == 7
     assert rows["/box_pushing/robots"] >= 2
-    assert rows["/dec_tiger/mean_return"] == 400
+    assert rows["/dec_tiger/h4/seed_0"] == 400 and rows["/dec_tiger/h3/seed_2"] == 400
     assert "/training/local_comm/seed_0" in rows
     assert rows["/description"] == 1
