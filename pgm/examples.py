@@ -53,14 +53,29 @@ def _table(rows: list[tuple[int, ...]], n_vars: int) -> np.ndarray:
     return values
 
 
-def mutually_assured_destruction() -> GibbsDistribution:
+#: Example 2.1's states by name: 1 is "attack" (A = B = C = 1 is mutual destruction).
+MAD_STATES = ("no attack", "attack")
+
+
+def mutually_assured_destruction(state_names: bool = False) -> GibbsDistribution:
     """Example 2.1: P(a, b, c) = phi(a, b) phi(a, c) phi(b, c) / Z with Figure 2.2's factors.
+
+    With ``state_names=True`` each variable's states are named ``MAD_STATES`` (0 = "no attack",
+    1 = "attack"): tables print them and evidence may use them, the integers still work.
 
     >>> mutually_assured_destruction().partition_function()
     406740.0
+    >>> from pgm.inference.elimination import variable_elimination
+    >>> P = mutually_assured_destruction(state_names=True)
+    >>> print(variable_elimination(P, "C", evidence={"A": "no attack", "B": "attack"}).table("P"))
+            C      P(C)
+    no attack  0.961538
+       attack 0.0384615
     """
+    names = {v: MAD_STATES for v in "ABC"} if state_names else None
     return GibbsDistribution(
-        Factor(list(scope), [2, 2], _table(rows, 2)) for scope, rows in FIGURE_2_2.items()
+        Factor(list(scope), [2, 2], _table(rows, 2), state_names=names)
+        for scope, rows in FIGURE_2_2.items()
     )
 
 

@@ -130,11 +130,32 @@ class Factor:
         Accept zeros too. Such a table is not a factor in the sense of Definition 2.1, but it is
         what a non-positive probability distribution (Definition 2.10) looks like, and the
         Markov-property checks of :mod:`pgm.independence` need to be able to hold one.
+    state_names:
+        Optional ``{variable: [name of state 0, name of state 1, ...]}`` for some variables, as
+        pgmpy's ``state_names``: printed by :meth:`table` and accepted wherever a value is (an
+        index, ``reduce``, every routine's evidence), beside the integers. Operations keep them.
+        Names of variables outside the scope are ignored, so one dict can serve a whole model.
+
+    >>> f = Factor("A", [2], [1.0, 3.0], state_names={"A": ["no attack", "attack"]})
+    >>> f[{"A": "attack"}], f.reduce({"A": "no attack"}).values
+    (3.0, array(1.))
+    >>> print(f.table())
+            A  phi(A)
+    no attack       1
+       attack       3
 
     A factor is immutable: its ``values`` array is read-only and every operation returns a new factor.
     """
 
-    __slots__ = ("_variables", "_cardinality", "_values", "_allow_zero", "_index", "_scaled")
+    __slots__ = (
+        "_variables",
+        "_cardinality",
+        "_values",
+        "_allow_zero",
+        "_index",
+        "_scaled",
+        "_names",
+    )
 
     def __init__(
         self,
@@ -143,6 +164,7 @@ class Factor:
         values: Any,
         *,
         allow_zero: bool = False,
+        state_names: Mapping[Variable, Sequence[str]] | None = None,
     ) -> None:
         variables = as_variables(variables)
         cardinality = (cardinality,) if isinstance(cardinality, int | np.integer) else cardinality
@@ -199,6 +221,12 @@ class Factor:
         self._values: np.ndarray = array
         self._allow_zero = bool(allow_zero)
         self._index = {v: i for i, v in enumerate(variables)}
+        self._names = None
+        if state_names is not None:
+            if not isinstance(state_names, Mapping):
+                raise TypeError(f"state_names is a dict {{variable: [names]}}; got {state_names!r}")
+            mine = {v: ns for v, ns in state_names.items() if v in self._index}
+            self._names = _check_names(mine, self.cardinalities()) or None
 
     # -- construction -------------------------------------------------------------------------
     @classmethod
@@ -226,8 +254,10 @@ class Factor:
         cardinality: tuple[int, ...],
         values: np.ndarray,
         allow_zero: bool,
+        names: Mapping[Variable, tuple[str, ...]] | None = None,
     ) -> Factor:
-        """Build without re-validating (for results of operations on valid factors)."""
+        """Build without re-validating (for results of operations on valid factors); ``names``
+        may hold variables beyond ``variables`` (they are dropped)."""
         self = cls.__new__(cls)
         values = np.ascontiguousarray(values, dtype=np.float64)
         if values.shape != cardinality:  # ascontiguousarray turns a 0-d table into shape (1,)
@@ -239,6 +269,8 @@ class Factor:
         self._values = values
         self._allow_zero = allow_zero
         self._index = {v: i for i, v in enumerate(variables)}
+        kept = {v: n for v, n in names.items() if v in self._index} if names else None
+        self._names = kept or None
         return self
 
     # -- accessors ----------------------------------------------------------------------------
@@ -261,6 +293,24 @@ class Factor:
     def allow_zero(self) -> bool:
         """Whether this table may hold zeros (a probability table, not a Definition 2.1 factor)."""
         return self._allow_zero
+
+    @property
+    def state_names(self) -> dict[Variable, tuple[str, ...]]:
+        """``{variable: state names}`` for the variables that have them (empty if none)."""
+        return dict(self._names or {})
+
+    def with_state_names(self, names: Mapping[Variable, Sequence[str]]) -> Factor:
+        """The same table with state names for some of its variables (others in ``names``
+        ignored), on top of those it has."""
+        mine = {v: n for v, n in names.items() if v in self._index}
+        merged = {**(self._names or {}), **_check_names(mine, self.cardinalities())}
+        return Factor._trusted(
+            self._variables, self._cardinality, self._values, self._allow_zero, merged
+        )
+
+    def state(self, variable: Variable, value: Any) -> int:
+        """The index of ``value`` (an integer or one of the variable's state names)."""
+        return _state(variable, value, self.cardinality_of(variable), self._names)
 
     @property
     def scope(self) -> frozenset[Variable]:
@@ -315,10 +365,7 @@ class Factor:
             raise KeyError(f"assignment {dict(assignment)} gives no value for {missing}")
         index = []
         for v, k in zip(self._variables, self._cardinality, strict=True):
-            x = assignment[v]
-            if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
-                raise ValueError(f"value {x!r} of variable {v!r} is not one of 0..{k - 1}")
-            index.append(int(x))
+            index.append(_state(v, assignment[v], k, self._names))
         return tuple(index)
 
     def _axis(self, variable: Variable) -> int:
@@ -344,7 +391,11 @@ class Factor:
         variables = as_variables(variables, self._index)
         values = self.aligned(variables)
         return Factor._trusted(
-            variables, tuple(self.cardinality_of(v) for v in variables), values, self._allow_zero
+            variables,
+            tuple(self.cardinality_of(v) for v in variables),
+            values,
+            self._allow_zero,
+            self._names,
         )
 
     def _broadcast_to(self, variables: tuple[Variable, ...]) -> np.ndarray:
@@ -384,7 +435,9 @@ class Factor:
             with np.errstate(over="ignore"):
                 values = self._values * float(other)
             _check_no_overflow(values, self._variables)
-            return Factor._trusted(self._variables, self._cardinality, values, self._allow_zero)
+            return Factor._trusted(
+                self._variables, self._cardinality, values, self._allow_zero, self._names
+            )
         if not isinstance(other, Factor):
             return NotImplemented
         variables, cardinality = self._union(other)
@@ -393,7 +446,11 @@ class Factor:
         _check_no_overflow(values, variables)
         values = np.broadcast_to(values, cardinality)
         return Factor._trusted(
-            variables, cardinality, values, self._allow_zero or other._allow_zero
+            variables,
+            cardinality,
+            values,
+            self._allow_zero or other._allow_zero,
+            _merge_names(self, other),
         )
 
     __rmul__ = __mul__
@@ -435,7 +492,11 @@ class Factor:
             denominator = np.where(zero, 1.0, denominator)  # 0 / 1 = 0 where both are 0
         values = numerator / denominator
         return Factor._trusted(
-            variables, cardinality, values, self._allow_zero or other._allow_zero
+            variables,
+            cardinality,
+            values,
+            self._allow_zero or other._allow_zero,
+            _merge_names(self, other),
         )
 
     def marginalize(self, variables: Variable | Iterable[Variable]) -> Factor:
@@ -448,6 +509,7 @@ class Factor:
             tuple(self._cardinality[i] for i in keep),
             self._values.sum(axis=axes),
             self._allow_zero,
+            self._names,
         )
 
     def maximize(self, variables: Variable | Iterable[Variable]) -> Factor:
@@ -460,6 +522,7 @@ class Factor:
             tuple(self._cardinality[i] for i in keep),
             self._values.max(axis=axes),
             self._allow_zero,
+            self._names,
         )
 
     def keep(self, variables: Variable | Iterable[Variable]) -> Factor:
@@ -485,16 +548,14 @@ class Factor:
             if v not in self._index:
                 continue
             i = self._index[v]
-            k = self._cardinality[i]
-            if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
-                raise ValueError(f"evidence value {x!r} of variable {v!r} is not one of 0..{k - 1}")
-            index[i] = int(x)
+            index[i] = _state(v, x, self._cardinality[i], self._names, "evidence value")
         keep = tuple(i for i, s in enumerate(index) if isinstance(s, slice))
         return Factor._trusted(
             tuple(self._variables[i] for i in keep),
             tuple(self._cardinality[i] for i in keep),
             self._values[tuple(index)],
             self._allow_zero,
+            self._names,
         )
 
     def sum(self) -> float:
@@ -507,7 +568,7 @@ class Factor:
         if not total > 0:
             raise ValueError(f"cannot normalise {self}: its entries sum to {total}")
         return Factor._trusted(
-            self._variables, self._cardinality, self._values / total, self._allow_zero
+            self._variables, self._cardinality, self._values / total, self._allow_zero, self._names
         )
 
     def allclose(self, other: Factor, rtol: float = 1e-9, atol: float = 0.0) -> bool:
@@ -528,7 +589,12 @@ class Factor:
         header = [str(v) for v in self._variables] + [
             f"{name}({', '.join(map(str, self._variables))})"
         ]
-        rows = [[str(a[v]) for v in self._variables] + [f"{self[a]:g}"] for a in self.assignments()]
+        names = self._names or {}
+        rows = [
+            [names[v][a[v]] if v in names else str(a[v]) for v in self._variables]
+            + [f"{self[a]:g}"]
+            for a in self.assignments()
+        ]
         widths = [max(len(r[i]) for r in [header, *rows]) for i in range(len(header))]
         return "\n".join(
             "  ".join(cell.rjust(w) for cell, w in zip(r, widths, strict=True))
@@ -544,6 +610,69 @@ class Factor:
         return self.allclose(other, rtol=0.0)
 
     __hash__ = None  # type: ignore[assignment]
+
+
+def _check_names(
+    names: Mapping[Variable, Sequence[str]], card: Mapping[Variable, int]
+) -> dict[Variable, tuple[str, ...]]:
+    """Validated state names: for variables of the scope, one distinct string per state."""
+    if not isinstance(names, Mapping):
+        raise TypeError(f"state_names is a dict {{variable: [names]}}; got {names!r}")
+    out = {}
+    for v, ns in names.items():
+        if v not in card:
+            raise ValueError(f"state_names names {v!r}, which is not a variable of {tuple(card)}")
+        ns = (ns,) if isinstance(ns, str) else tuple(ns)
+        if len(ns) != card[v] or len(set(ns)) != len(ns) or not all(isinstance(n, str) for n in ns):
+            raise ValueError(
+                f"state names of {v!r} must be {card[v]} distinct strings, one per state; got {ns}"
+            )
+        out[v] = ns
+    return out
+
+
+def _state(
+    v: Variable,
+    x: Any,
+    k: int,
+    names: Mapping[Variable, tuple[str, ...]] | None,
+    what: str = "value",
+) -> int:
+    """The index of value ``x`` of variable ``v`` (k states): an integer 0..k-1 or a state name."""
+    if isinstance(x, str):
+        known = (names or {}).get(v)
+        if known is None:
+            raise ValueError(f"{what} {x!r} of variable {v!r}: {v!r} has no state names")
+        if x not in known:
+            raise ValueError(f"{what} {x!r} of variable {v!r} is not one of its states {known}")
+        return known.index(x)
+    if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
+        raise ValueError(f"{what} {x!r} of variable {v!r} is not one of 0..{k - 1}")
+    return int(x)
+
+
+def _merge_names(f: Factor, g: Factor) -> dict[Variable, tuple[str, ...]] | None:
+    if not f._names and not g._names:
+        return None
+    merged = dict(f._names or {})
+    for v, ns in (g._names or {}).items():
+        if merged.setdefault(v, ns) != ns:
+            raise ValueError(
+                f"variable {v!r} has state names {merged[v]} in one factor, {ns} in the other"
+            )
+    return merged
+
+
+def state_names(factors: Iterable[Factor]) -> dict[Variable, tuple[str, ...]]:
+    """The state names several factors give their variables (the same wherever they meet)."""
+    out: dict[Variable, tuple[str, ...]] = {}
+    for f in factors:
+        for v, ns in (f._names or {}).items():
+            if out.setdefault(v, ns) != ns:
+                raise ValueError(
+                    f"variable {v!r} has state names {out[v]} in one factor and {ns} in another"
+                )
+    return out
 
 
 def _check_no_overflow(values: np.ndarray, variables: tuple[Variable, ...]) -> None:

@@ -30,7 +30,16 @@ from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from pgm.factor import Assignment, Factor, Variable, as_assignment, as_variables, cardinalities
+from pgm.factor import (
+    Assignment,
+    Factor,
+    Variable,
+    _state,
+    as_assignment,
+    as_variables,
+    cardinalities,
+    state_names,
+)
 from pgm.graph import UndirectedGraph
 from pgm.inference.common import zero_probability
 from pgm.inference.elimination import (
@@ -62,6 +71,7 @@ class GibbsDistribution:
         cardinality = cardinalities(factors)
         self._factors = factors
         self._cardinality = cardinality
+        self._names = state_names(factors)  # also checks that the factors agree on them
         self._log_z: float | None = None
         self._order: list[Variable] | None = None
         self._table: tuple[np.ndarray, float] | None = None
@@ -115,11 +125,7 @@ class GibbsDistribution:
         unknown = [v for v in assignment if v not in self._cardinality]
         if unknown:
             raise KeyError(f"assignment names variables {unknown} not in {self.variables}")
-        for v, k in self._cardinality.items():
-            x = assignment[v]
-            if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < k:
-                raise ValueError(f"value {x!r} of variable {v!r} is not one of 0..{k - 1}")
-        return assignment
+        return {v: _state(v, assignment[v], k, self._names) for v, k in self._cardinality.items()}
 
     # -- normalisation ----------------------------------------------------------------------
     def elimination_order(

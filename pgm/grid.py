@@ -83,6 +83,7 @@ class GridMRF(GibbsDistribution):
         self.shape = (rows, cols)
         self.n_states = k
         self._cardinality = {(r, c): k for r in range(rows) for c in range(cols)}
+        self._names: dict = {}  # grid sites have no state names
         self._log_z = None
         self._order = None
         self._table = None

@@ -70,7 +70,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, cardinalities
+from pgm.factor import Factor, Variable, cardinalities, state_names
 from pgm.gibbs import GibbsDistribution
 from pgm.inference.common import check_evidence, factors_of, zero_probability
 from pgm.inference.elimination import _logsumexp, check_possible
@@ -383,7 +383,7 @@ def belief_propagation(
     """
     factors = factors_of(factors_or_model, "belief propagation")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     _check_options(max_iters, tol, damping, schedule)
     damping = float(damping)
     check_possible(factors, evidence, "belief propagation")

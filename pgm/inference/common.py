@@ -11,9 +11,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Mapping
 from typing import Any
 
-import numpy as np
-
-from pgm.factor import Factor, Variable, as_assignment
+from pgm.factor import Factor, Variable, _state, as_assignment
 
 
 def factors_of(model: Any, what: str) -> list[Factor]:
@@ -41,18 +39,23 @@ def factors_of(model: Any, what: str) -> list[Factor]:
     return factors
 
 
-def check_evidence(evidence: Any, card: Mapping[Variable, int]) -> dict[Variable, int]:
+def check_evidence(
+    evidence: Any,
+    card: Mapping[Variable, int],
+    names: Mapping[Variable, tuple[str, ...]] | None = None,
+) -> dict[Variable, int]:
     """Validated ``{variable: value}``: a ValueError names an unknown variable or a bad value.
 
-    ``evidence`` is a dict or a list of ``(variable, value)`` pairs (:func:`~pgm.factor.as_assignment`).
+    ``evidence`` is a dict or a list of ``(variable, value)`` pairs (:func:`~pgm.factor.as_assignment`);
+    a value is an integer or, for a variable with state names (``names``), one of them.
     """
     evidence = as_assignment(evidence or {}, "evidence")
+    out = {}
     for v, x in evidence.items():
         if v not in card:
             raise ValueError(f"evidence names {v!r}, which is not a variable of the model")
-        if not isinstance(x, int | np.integer) or isinstance(x, bool) or not 0 <= x < card[v]:
-            raise ValueError(f"evidence value {x!r} of {v!r} is not one of 0..{card[v] - 1}")
-    return {v: int(x) for v, x in evidence.items()}
+        out[v] = _state(v, x, card[v], names, "evidence value")
+    return out
 
 
 def has_zeros(factors: Iterable[Factor]) -> bool:

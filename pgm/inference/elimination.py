@@ -38,7 +38,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, as_assignment, as_variables, cardinalities
+from pgm.factor import Factor, Variable, as_assignment, as_variables, cardinalities, state_names
 from pgm.inference.common import check_evidence, factors_of, has_zeros, zero_probability
 
 
@@ -404,7 +404,7 @@ def log_partition_function(
     """
     factors = factors_of(factors, "log_partition_function")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     tables = _tables(factors, evidence)
     free = [v for v in card if v not in evidence]
     if order is None:
@@ -455,7 +455,7 @@ def variable_elimination(
             raise ValueError(f"query variable {q!r} is in no factor")
         if q in evidence:
             raise ValueError(f"query variable {q!r} is also given as evidence")
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     tables = _tables(factors, evidence)
     hidden = [v for v in card if v not in evidence and v not in query]
     if order is None:
@@ -467,17 +467,23 @@ def variable_elimination(
     else:
         order = _check_order(order, hidden)
     tables, _ = _eliminate(tables, order, card)
-    return _normalised(_combine(tables, query, card), card, evidence, "variable elimination")
+    return _normalised(
+        _combine(tables, query, card), card, evidence, "variable elimination", state_names(factors)
+    )
 
 
 def _normalised(
-    t: _Table, card: Mapping[Variable, int], evidence: Mapping[Variable, int], routine: str
+    t: _Table,
+    card: Mapping[Variable, int],
+    evidence: Mapping[Variable, int],
+    routine: str,
+    names: Mapping[Variable, tuple[str, ...]] | None = None,
 ) -> Factor:
     total = t.values.sum()
     if not total > 0:
         raise zero_probability(routine, evidence)
     p = t.values / total
-    return Factor._trusted(t.vars, tuple(card[v] for v in t.vars), p, bool(np.any(p == 0)))
+    return Factor._trusted(t.vars, tuple(card[v] for v in t.vars), p, bool(np.any(p == 0)), names)
 
 
 def forward_sample(
@@ -536,9 +542,10 @@ def all_marginals(
     """
     factors = factors_of(factors, "all_marginals")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     beliefs, _ = _two_pass(factors, card, evidence, order, _combine, "all_marginals")
-    return {v: _normalised(b, card, evidence, "all_marginals") for v, b in beliefs.items()}
+    names = state_names(factors)
+    return {v: _normalised(b, card, evidence, "all_marginals", names) for v, b in beliefs.items()}
 
 
 Combine = Callable[[Sequence[_Table], tuple[Variable, ...], Mapping[Variable, int]], _Table]

@@ -65,7 +65,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pgm.factor import Factor, Variable
+from pgm.factor import Factor, Variable, state_names
 from pgm.gibbs import GibbsDistribution
 from pgm.grid import GridMRF
 from pgm.inference.common import check_evidence, has_zeros
@@ -526,7 +526,8 @@ def gibbs_sampling(
     variables = model.variables
     card_map = model.cardinalities()
     card = np.array([card_map[v] for v in variables], dtype=np.int64)
-    evidence = check_evidence(evidence, card_map)
+    names = None if is_grid else state_names(model.factors)  # a grid has none (and lazy factors)
+    evidence = check_evidence(evidence, card_map, names)
     if not use_grid:  # a GridMRF is positive: its evidence always has positive probability
         check_possible(model.factors, evidence, "Gibbs sampling")
     rng = np.random.default_rng(_check_seed(seed))

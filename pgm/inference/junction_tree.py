@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, cardinalities
+from pgm.factor import Factor, Variable, cardinalities, state_names
 from pgm.inference.common import check_evidence, factors_of, zero_probability
 from pgm.inference.elimination import (
     _check_order,
@@ -156,7 +156,7 @@ class JunctionTree:
     ) -> None:
         factors = factors_of(factors, "JunctionTree")
         card = cardinalities(factors)
-        evidence = check_evidence(evidence, card)
+        evidence = check_evidence(evidence, card, state_names(factors))
         free = [v for v in card if v not in evidence]
         if order is None:
             order = elimination_order(factors, free, exclude=evidence)
@@ -165,6 +165,7 @@ class JunctionTree:
         elimination_cliques, fill = triangulate(factors, order, evidence)
         cliques = _maximal(elimination_cliques)
         self._card = card
+        self._names = state_names(factors)
         self.evidence = evidence
         self.order = list(order)
         self.cliques: list[tuple[Variable, ...]] = cliques
@@ -240,7 +241,7 @@ class JunctionTree:
         self._messages = messages
         self.log_partition_function: float = float(log_z)
         self.clique_beliefs: list[Factor] = [
-            _normalised(b, card, self.evidence, "JunctionTree") for b in beliefs
+            _normalised(b, card, self.evidence, "JunctionTree", self._names) for b in beliefs
         ]
         self._home = {}
         for i, c in enumerate(cliques):
@@ -255,7 +256,7 @@ class JunctionTree:
             k = self._card[variable]
             onehot = np.zeros(k)
             onehot[self.evidence[variable]] = 1.0
-            return Factor._trusted((variable,), (k,), onehot, True)
+            return Factor._trusted((variable,), (k,), onehot, True, self._names)
         if variable not in self._home:
             raise ValueError(f"{variable!r} is not a variable of the model")
         return self.clique_beliefs[self._home[variable]].keep([variable])

@@ -45,7 +45,7 @@ from typing import Any
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, as_variables, cardinalities
+from pgm.factor import Factor, Variable, as_variables, cardinalities, state_names
 from pgm.inference.common import check_evidence, factors_of, zero_probability
 from pgm.inference.elimination import (
     _check_order,
@@ -128,7 +128,7 @@ def map_query(
     """
     factors = factors_of(factors, "map_query")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     free = [v for v in card if v not in evidence]
     if variables is None:
         query = free
@@ -176,7 +176,7 @@ def max_marginals(
     """
     factors = factors_of(factors, "max_marginals")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     beliefs, log_max = _two_pass(factors, card, evidence, order, _combine_max, "max_marginals")
     log_z = log_partition_function(factors, evidence)
     if log_z == -math.inf:
@@ -185,7 +185,8 @@ def max_marginals(
     # contribute their own maxima, so m_i = P(x* | e) b_i / max b_i.
     best = math.exp(min(log_max - log_z, 0.0))
     out = {}
+    names = state_names(factors)
     for v, b in beliefs.items():
         p = best * b.values / b.values.max()
-        out[v] = Factor._trusted((v,), (card[v],), p, bool(np.any(p == 0)))
+        out[v] = Factor._trusted((v,), (card[v],), p, bool(np.any(p == 0)), names)
     return out

@@ -51,7 +51,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pgm.factor import Factor, Variable, cardinalities
+from pgm.factor import Factor, Variable, cardinalities, state_names
 from pgm.gibbs import GibbsDistribution
 from pgm.grid import GridMRF
 from pgm.inference.common import check_evidence, factors_of
@@ -174,7 +174,7 @@ def _mean_field_generic(
 ) -> MeanFieldResult:
     factors = factors_of(model, "mean field")
     card = cardinalities(factors)
-    evidence = check_evidence(evidence, card)
+    evidence = check_evidence(evidence, card, state_names(factors))
     check_possible(factors, evidence, "mean field")
     rng = None if seed is None else np.random.default_rng(seed)
     log_const = 0.0
