@@ -111,7 +111,11 @@ def tiger_section(book: Checks, max_horizon: int = 4, learner_updates: int = 400
         "makes hearing uninformative): Definition 4.3's Z(o | s) is the special case; rl.dec_pomdp "
         "takes Z(o | s', a) as Oliehoek and Amato (2016) do",
     )
-    published = {1: -2.0, 2: -4.0, 3: 5.19, 4: 4.80}
+    published = {1: -2.0, 2: -4.0, 3: 5.19, 4: 4.80, 5: 7.03}
+    if not 4 <= max_horizon <= 5:
+        raise ValueError(
+            f"--tiger-horizon must be 4 or 5 (published values up to 5), got {max_horizon}"
+        )
     out = {}
     for h in range(1, max_horizon + 1):
         t0 = time.perf_counter()
@@ -131,9 +135,13 @@ def tiger_section(book: Checks, max_horizon: int = 4, learner_updates: int = 400
         )
         book.show(f"  brute force h = {h}: seconds", f"{dt:.3f} s")
     try:
-        maa_star(tiger, max_horizon + 1)
+        maa_star(tiger, 5, cluster=False)
     except ValueError as err:
-        book.show(f"h = {max_horizon + 1}", str(err))
+        book.show("h = 5 without clustering histories", str(err))
+    if max_horizon < 5:
+        book.show(
+            "h = 5", "reachable with lossless clustering: --tiger-horizon 5 (about 15 s more)"
+        )
     h = max_horizon
     for i in range(2):
         for line in policy_tree_lines(tiger, out[h][1][i], i):

@@ -41,14 +41,18 @@ Exact solvers
   value is the exact reward of those stages plus an upper bound on the rest, the value of the
   centralised POMDP in which the agents share every observation (Q_POMDP), at each joint history's
   joint belief. Nodes are expanded lazily, best child first (incremental expansion), and the last
-  stage is solved exactly as a collaborative Bayesian game (max over agent 1's rule of the sum
-  of agent 2's best responses), so the 3^8 x 3^8 last-stage children of Dec-Tiger h = 4 are never
-  listed. The first complete policy popped is optimal. The search is exact; its cost grows doubly
-  exponentially with h, as it must (finite-horizon Dec-POMDPs are NEXP-complete).
+  stage is solved exactly as a collaborative Bayesian game (max over one agent's rule of the sum
+  of the other's best responses), so the 3^8 x 3^8 last-stage children of Dec-Tiger h = 4 are
+  never listed. Observation histories are clustered losslessly into types (Oliehoek, Whiteson and
+  Spaan 2009: histories that induce the same distribution over the state and the other agent's
+  histories), and decision rules range over types. The first complete policy popped is optimal.
+  The search is exact; its cost grows doubly exponentially with h, as it must (finite-horizon
+  Dec-POMDPs are NEXP-complete). Dec-Tiger: h = 4 in well under a second, h = 5 in about 15 s.
 
 :func:`dec_tiger` builds the classic problem with the rewards of the MADP toolbox's
-``problems/dectiger.dpomdp`` (listening accuracy 0.85). Its optimal values for h = 2, 3, 4 are
--4, 5.1908 and 4.8028 (published, e.g. by Szer et al. 2005 and the MADP toolbox).
+``problems/dectiger.dpomdp`` (listening accuracy 0.85). Its optimal values for h = 2, 3, 4, 5
+are -4, 5.1908, 4.8028 and 7.0265 (published: -4, 5.19, 4.80, 7.03; Szer et al. 2005, Oliehoek
+et al. 2008).
 
 >>> tiger = dec_tiger()
 >>> value, policy = maa_star(tiger, horizon=2)
@@ -474,16 +478,61 @@ def _all_rules(A: int, n_hist: int) -> np.ndarray:
     return _RULE_CACHE[key]
 
 
+def _merge_types(alpha: np.ndarray, axis: int) -> tuple[np.ndarray, np.ndarray]:
+    """Merge one agent's types that induce the same P(s, other's type | own type).
+
+    Returns the merged alpha and each old type's new index. Types of probability zero join the
+    first cluster (their action cannot matter).
+    """
+    moved = np.moveaxis(alpha, axis, 0)
+    flat = moved.reshape(len(moved), -1)
+    mass = flat.sum(axis=1)
+    pos = mass > 0
+    labels = np.zeros(len(moved), dtype=np.int64)
+    n = 1
+    if pos.any():
+        keys = np.round(flat[pos] / mass[pos, None], 10)
+        _, inv = np.unique(keys, axis=0, return_inverse=True)
+        inv = inv.reshape(-1)
+        labels[pos] = inv
+        labels[~pos] = inv[0]
+        n = int(inv.max()) + 1
+    merged = np.zeros((n,) + moved.shape[1:])
+    np.add.at(merged, labels, moved)
+    return np.moveaxis(merged, 0, axis), labels
+
+
+def _cluster_types(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Lossless clustering of both agents' types (Oliehoek, Whiteson and Spaan 2009): two
+    histories of agent i with the same P(s, theta_j | theta_i) are probabilistically equivalent,
+    now and after every continuation, so an optimal policy may treat them alike."""
+    lab1 = np.arange(alpha.shape[1])
+    lab2 = np.arange(alpha.shape[2])
+    while True:
+        before = alpha.shape
+        alpha, l1 = _merge_types(alpha, 1)
+        lab1 = l1[lab1]
+        alpha, l2 = _merge_types(alpha, 2)
+        lab2 = l2[lab2]
+        if alpha.shape == before:
+            return alpha, lab1, lab2
+
+
 def maa_star(
     dec: DecPOMDP,
     horizon: int,
     max_children: int = 2_000_000,
     stats: SearchStats | None = None,
+    cluster: bool = True,
 ) -> tuple[float, JointPolicy]:
     """The optimal joint policy over ``horizon`` stages by multi-agent A* (two agents).
 
-    See the module docstring. Raises ValueError when a node would have more than
-    ``max_children`` children (Dec-Tiger h = 5 needs 3^8 x 3^8 at stage 3).
+    See the module docstring. With ``cluster`` (default) each node's observation histories are
+    clustered losslessly into types (histories that induce the same distribution over the state
+    and the other agent's histories), so decision rules range over types, not histories: this is
+    what brings Dec-Tiger h = 5 and 6 within reach. Raises ValueError when a node would have more
+    than ``max_children`` children (without clustering, Dec-Tiger h = 5 needs 3^8 x 3^8 at
+    stage 3).
     """
     _two_agents(dec, "maa_star")
     horizon = check_count(horizon, "horizon")
@@ -510,49 +559,68 @@ def maa_star(
         return nxt.reshape(S, alpha.shape[1] * O1, alpha.shape[2] * O2)
 
     def solve_last(G: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        X, Y = G.shape[:2]
-        rules1 = _all_rules(A1, X)
-        M = np.zeros((len(rules1), Y, A2))
+        """max over both rules of sum G[x, y, d1(x), d2(y)]: enumerate the rules of the agent
+        with fewer of them, the other best-responds type by type."""
+        swap = A2 ** G.shape[1] < A1 ** G.shape[0]
+        if swap:
+            G = G.transpose(1, 0, 3, 2)
+        X, Y, _, B = G.shape
+        rules = _all_rules(G.shape[2], X)
+        M = np.zeros((len(rules), Y, B))
         for x in range(X):
-            M += G[x][:, rules1[:, x], :].transpose(1, 0, 2)
+            M += G[x][:, rules[:, x], :].transpose(1, 0, 2)
         per = M.max(axis=2).sum(axis=1)
         k = int(np.argmax(per))
-        return float(per[k]), rules1[k], M[k].argmax(axis=1).astype(np.int64)
+        mine, other = rules[k], M[k].argmax(axis=1).astype(np.int64)
+        return (float(per[k]), other, mine) if swap else (float(per[k]), mine, other)
 
     counter = itertools.count()
     heap: list = []
     # entries: (-F, tie, kind, payload); kind 0 = node to expand, 1 = cursor into sorted children,
     # 2 = complete policy
-    root = (0, [], [], dec.mdp.initial.reshape(S, 1, 1).copy(), 0.0)
+    one = np.zeros(1, dtype=np.int64)
+    # a node: (stage t, agent 1's rules over types, agent 2's, alpha_t[s, type_1, type_2], exact
+    # value of stages < t, agent 1's history -> type maps per stage, agent 2's)
+    root = (0, [], [], dec.mdp.initial.reshape(S, 1, 1).copy(), 0.0, [one], [one])
+
+    def tables(rules: list[np.ndarray], types: list[np.ndarray]) -> Rules:
+        return [rules[t][types[t]].astype(np.int64) for t in range(len(rules))]
+
     heapq.heappush(heap, (-np.inf, next(counter), 0, root))
     while heap:
         negF, _, kind, payload = heapq.heappop(heap)
         if kind == 2:
-            value, rules1, rules2 = payload
-            return value, (rules1, rules2)
+            value, rules1, rules2, ty1, ty2 = payload
+            return value, (tables(rules1, ty1), tables(rules2, ty2))
         if kind == 1:
             parent, k = payload
-            t, r1, r2, alpha, past, order, F, rows1, rows2, G = parent
+            t, r1, r2, alpha, past, ty1, ty2, order, F, rows1, rows2 = parent
             idx = order[k]
             i, j = divmod(int(idx), len(rows2))
             d1, d2 = rows1[i], rows2[j]
             stage = float(np.einsum("sxy,sxy->", alpha, r[:, d1[:, None], d2[None, :]])) * g**t
-            child = (t + 1, r1 + [d1], r2 + [d2], child_alpha(alpha, d1, d2), past + stage)
+            nxt = child_alpha(alpha, d1, d2)
+            if cluster:
+                nxt, lab1, lab2 = _cluster_types(nxt)
+            else:
+                lab1, lab2 = np.arange(nxt.shape[1]), np.arange(nxt.shape[2])
+            new1 = lab1[(ty1[-1][:, None] * O1 + np.arange(O1)).reshape(-1)]
+            new2 = lab2[(ty2[-1][:, None] * O2 + np.arange(O2)).reshape(-1)]
+            child = (t + 1, r1 + [d1], r2 + [d2], nxt, past + stage, ty1 + [new1], ty2 + [new2])
             stats.generated += 1
             heapq.heappush(heap, (-F[idx], next(counter), 0, child))
             if k + 1 < len(order):
                 heapq.heappush(heap, (-F[order[k + 1]], next(counter), 1, (parent, k + 1)))
             continue
-        t, r1, r2, alpha, past = payload
+        t, r1, r2, alpha, past, ty1, ty2 = payload
         stats.expanded += 1
         G = stage_payoff(alpha, t)
         X, Y = alpha.shape[1:]
         if t == horizon - 1:
             stats.last_stage_solves += 1
             best, d1, d2 = solve_last(G)
-            heapq.heappush(
-                heap, (-(past + best), next(counter), 2, (past + best, r1 + [d1], r2 + [d2]))
-            )
+            done = (past + best, r1 + [d1], r2 + [d2], ty1, ty2)
+            heapq.heappush(heap, (-(past + best), next(counter), 2, done))
             continue
         rows1, rows2 = _all_rules(A1, X), _all_rules(A2, Y)
         if len(rows1) * len(rows2) > max_children:
@@ -568,6 +636,6 @@ def maa_star(
             F += H[:, y, :][:, rows2[:, y]]
         F = (past + F).reshape(-1)
         order = np.argsort(-F, kind="stable")
-        parent = (t, r1, r2, alpha, past, order, F, rows1, rows2, G)
+        parent = (t, r1, r2, alpha, past, ty1, ty2, order, F, rows1, rows2)
         heapq.heappush(heap, (-F[order[0]], next(counter), 1, (parent, 0)))
     raise RuntimeError("MAA* ran out of nodes (cannot happen for a finite problem)")

@@ -40,7 +40,7 @@ def test_chapter4_checks_errata_table_and_recording(tmp_path, capsys):
     # the Dec-Tiger values the code computes (published: -4, 5.19, 4.80)
     for value in ("-4.0000", "5.1908", "4.8028"):
         assert value in out
-    assert "horizon 5 is out of reach" in out
+    assert "horizon 5 is out of reach" in out  # without clustering
     # the experiment's table comes out of the runs, one row per setting
     for setting in ("random", "global", "local", "local+comm"):
         assert any(line.split()[:1] == [setting] for line in out.splitlines())

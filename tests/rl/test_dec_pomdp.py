@@ -82,6 +82,29 @@ def test_maa_star_equals_brute_force_on_random_problems(seed):
         assert np.isclose(evaluate_joint_policy(dec, p_astar, h), v_astar)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_maa_star_without_clustering_agrees(seed):
+    dec = random_dec_pomdp(2, (2, 2), (2, 2), seed=seed)
+    tiger = dec_tiger()
+    for h in (2, 3):
+        assert np.isclose(maa_star(dec, h, cluster=False)[0], maa_star(dec, h)[0])
+    assert np.isclose(maa_star(tiger, 4, cluster=False)[0], maa_star(tiger, 4)[0])
+
+
+def test_lossless_clustering_merges_equivalent_histories():
+    from rl.dec_pomdp import _cluster_types
+
+    alpha = np.zeros((2, 3, 2))
+    alpha[:, 0, :] = [[0.1, 0.2], [0.05, 0.05]]
+    alpha[:, 1, :] = 2 * alpha[:, 0, :]  # same P(s, y | x): one type with x = 0
+    alpha[:, 2, :] = [[0.0, 0.1], [0.0, 0.0]]
+    alpha /= alpha.sum()
+    merged, lab1, lab2 = _cluster_types(alpha)
+    assert lab1[0] == lab1[1] != lab1[2]
+    assert np.isclose(merged.sum(), 1.0) and merged.shape[1] == 2
+    assert len(set(lab2.tolist())) == merged.shape[2]
+
+
 def test_maa_star_equals_brute_force_with_unequal_agents():
     dec = random_dec_pomdp(3, (3, 2), (2, 3), seed=11)
     for h in (1, 2):
@@ -112,7 +135,7 @@ def test_dec_tiger_published_optimal_values():
         ),
     ]
     with pytest.raises(ValueError, match="out of reach"):
-        maa_star(tiger, 5)
+        maa_star(tiger, 5, cluster=False)  # 3^8 x 3^8 rules at stage 3 without clustering
     with pytest.raises(ValueError, match="pairs of policy trees"):
         brute_force_optimum(tiger, 4)
 
