@@ -382,3 +382,169 @@ class BoxPushingEnv(ParallelEnv):
 
     def close(self) -> None:
         pass
+
+
+class BoxPushingBatch:
+    """Many boards of :class:`BoxPushingEnv` stepped at once with numpy (for training loops).
+
+    The rules are the PettingZoo environment's, vectorised; a test steps both side by side and
+    checks that every observation, reward, termination and state agrees. All boards run in
+    lockstep: :meth:`reset` starts E episodes (each drawn exactly as ``BoxPushingEnv.reset(seed)``
+    draws it) and a board whose episode has ended stays frozen, with zero rewards and
+    ``live`` False, until the next reset.
+
+    Arrays: ``robots`` [E, 2, 2], ``small`` / ``big`` [E, 2] with ``small_alive`` / ``big_alive``
+    [E], ``t`` [E]. :meth:`step` takes actions [E, 2] and returns (obs [E, 2, D], rewards [E, 2],
+    terminated [E], truncated [E], info dict of [E] or [E, 2] arrays).
+    """
+
+    def __init__(
+        self,
+        n_envs: int,
+        reward: Literal["global", "local"] = "global",
+        communication: bool = False,
+        size: int = 5,
+        horizon: int = 15,
+        goal: tuple[int, int] | None = None,
+    ) -> None:
+        self.n_envs = check_count(n_envs, "n_envs")
+        self._single = BoxPushingEnv(reward, communication, size, horizon, goal)
+        self.size, self.horizon = self._single.size, self._single.horizon
+        self.goal, self.reward_kind = self._single.goal, reward
+        self.communication = self._single.communication
+        self.nvec = self._single.observation_space(_AGENTS[0]).nvec
+        E = self.n_envs
+        self.robots = np.zeros((E, 2, 2), dtype=np.int64)
+        self.small = np.zeros((E, 2), dtype=np.int64)
+        self.big = np.zeros((E, 2), dtype=np.int64)
+        self.small_alive = np.zeros(E, dtype=bool)
+        self.big_alive = np.zeros(E, dtype=bool)
+        self.t = np.zeros(E, dtype=np.int64)
+        self.live = np.zeros(E, dtype=bool)
+
+    def load(self, row: int, env: BoxPushingEnv) -> None:
+        """Copy the state of a PettingZoo board into row ``row``."""
+        self.robots[row] = env.robots
+        self.small_alive[row] = env.small is not None
+        self.big_alive[row] = env.big is not None
+        self.small[row] = 0 if env.small is None else env.small
+        self.big[row] = 0 if env.big is None else env.big
+        self.t[row] = env.t
+        self.live[row] = bool(env.agents)
+
+    def reset(self, seeds: Any) -> np.ndarray:
+        """Start one episode per board, board e drawn as ``BoxPushingEnv().reset(seed=seeds[e])``."""
+        seeds = np.asarray(seeds)
+        if seeds.shape != (self.n_envs,):
+            raise ValueError(f"need {self.n_envs} seeds, got shape {seeds.shape}")
+        for e, s in enumerate(seeds):
+            self._single.reset(seed=int(s))
+            self.load(e, self._single)
+        return self.observe()
+
+    def _on_grid(self, c: np.ndarray) -> np.ndarray:
+        return (c >= 1).all(-1) & (c <= self.size).all(-1)
+
+    def _in_big(self, c: np.ndarray) -> np.ndarray:
+        """c [E, ..., 2] in a big-box cell of its board."""
+        shape = (-1,) + (1,) * (c.ndim - 2)
+        bx, by = self.big[:, 0].reshape(shape), self.big[:, 1].reshape(shape)
+        alive = self.big_alive.reshape(shape)
+        return alive & (c[..., 0] == bx) & ((c[..., 1] == by) | (c[..., 1] == by + 1))
+
+    def _is_small(self, c: np.ndarray) -> np.ndarray:
+        shape = (-1,) + (1,) * (c.ndim - 2)
+        alive = self.small_alive.reshape(shape)
+        return alive & (c == self.small.reshape(shape + (2,))).all(-1)
+
+    def _cells(self) -> np.ndarray:
+        """[E, 2, 4] cell values around each robot."""
+        c = self.robots[:, :, None, :] + _MOVES[None, None]  # [E, 2, 4, 2]
+        other = self.robots[:, ::-1][:, :, None, :]
+        out = np.full(c.shape[:-1], _NOTHING, dtype=np.int64)
+        out = np.where((c == other).all(-1), _ROBOT, out)
+        out = np.where(self._in_big(c), _BB, out)
+        out = np.where(self._is_small(c), _B, out)
+        return np.where(self._on_grid(c), out, _WALL)
+
+    def observe(self) -> np.ndarray:
+        own = self._cells()
+        if not self.communication:
+            return own
+        rel = self.robots[:, ::-1] - self.robots + self.size - 1
+        return np.concatenate([own, own[:, ::-1], rel], axis=-1)
+
+    def step(self, actions: Any):
+        a = np.asarray(actions)
+        if a.shape != (self.n_envs, 2) or a.min() < 0 or a.max() > 3:
+            raise ValueError(f"actions must be integers in 0..3 of shape ({self.n_envs}, 2)")
+        live = self.live.copy()
+        d = _MOVES[a]  # [E, 2, 2]
+        robots, E = self.robots.copy(), self.n_envs
+        rows = np.arange(E)
+        old_small, old_alive = self.small.copy(), self.small_alive.copy()
+        # 1. the big box, pushed sideways by both robots from the same side
+        dx = d[:, 0, 0]
+        joint = live & self.big_alive & (a[:, 0] == a[:, 1]) & (a[:, 0] >= 2)
+        bx, by = self.big[:, 0], self.big[:, 1]
+        c1 = np.stack([bx - dx, by], -1)
+        c2 = np.stack([bx - dx, by + 1], -1)
+        r0, r1 = robots[:, 0], robots[:, 1]
+        behind = ((r0 == c1).all(-1) & (r1 == c2).all(-1)) | (
+            (r0 == c2).all(-1) & (r1 == c1).all(-1)
+        )
+        joint &= behind
+        dest = np.stack([np.stack([bx + dx, by], -1), np.stack([bx + dx, by + 1], -1)], 1)
+        blocked = ~self._on_grid(dest).all(1) | self._is_small(dest).any(1)
+        moved_big = joint & ~blocked
+        self.big = np.where(moved_big[:, None], self.big + np.stack([dx, 0 * dx], -1), self.big)
+        new = np.where(moved_big[:, None, None], robots + d, robots)
+        # 2. each robot alone (boards without a joint push)
+        alone = live & ~joint
+        target = robots + d
+        on = self._on_grid(target)
+        in_big = self._in_big(target)
+        at_small = self._is_small(target) & on
+        beyond = self.small[:, None, :] + d
+        ok = self._on_grid(beyond) & ~self._in_big(beyond) & ~(beyond == robots[:, ::-1]).all(-1)
+        stay = ~on | in_big | (at_small & ~ok)
+        pusher = at_small & ok & ~stay
+        both = pusher.all(1)
+        conflict = both & (a[:, 0] != a[:, 1])
+        stay |= conflict[:, None] & pusher
+        first = np.where(pusher[:, 0], 0, 1)
+        push_dir = d[rows, first]
+        small_moves = alone & pusher.any(1) & ~conflict
+        self.small = np.where(small_moves[:, None], self.small + push_dir, self.small)
+        into_box = ~pusher & self._is_small(target)
+        stay |= into_box
+        single = np.where(stay[..., None], robots, target)
+        new = np.where(alone[:, None, None], single, new)
+        self.robots = new
+        self.t = self.t + live
+
+        small_del = live & self.small_alive & (self.small == self.goal).all(-1)
+        big_del = live & self.big_alive & (self.big == self.goal).all(-1)
+        collision = live & (self.robots[:, 0] == self.robots[:, 1]).all(-1)
+        closer = np.abs(self.small - self.goal).sum(-1) < np.abs(old_small - self.goal).sum(-1)
+        pushed = (live & old_alive & closer)[:, None] & (self.robots == old_small[:, None]).all(-1)
+        self.small_alive &= ~small_del
+        self.big_alive &= ~big_del
+        if self.reward_kind == "global":
+            r = np.where(big_del, 100.0, np.where(small_del, 40.0, np.where(collision, -5.0, -1.0)))
+            rewards = np.repeat(r[:, None], 2, axis=1)
+        else:
+            base = np.where(collision, -5.0, -1.0)[:, None]
+            rewards = np.where(big_del[:, None], 100.0, np.where(pushed, 0.8, base))
+        rewards = np.where(live[:, None], rewards, 0.0)
+        done = live & ~self.small_alive & ~self.big_alive
+        trunc = live & ~done & (self.t >= self.horizon)
+        self.live = live & ~done & ~trunc
+        info = {
+            "collision": collision,
+            "small_delivered": small_del,
+            "big_delivered": big_del,
+            "pushed_small": pushed,
+            "live": live,
+        }
+        return self.observe(), rewards, done, trunc, info

@@ -226,3 +226,63 @@ def test_render_and_arguments():
         step(env, 4, 0)
     with pytest.raises(ValueError, match="missing"):
         env.step({R1: 0})
+
+
+CRAFTED = [  # (r1, r2, small, big): pushes, joint pushes, shared cells, blocked boxes
+    ((3, 3), (1, 5), (4, 3), (2, 1)),
+    ((2, 3), (2, 2), (5, 5), (3, 2)),
+    ((2, 2), (2, 3), (4, 3), (3, 2)),
+    ((3, 3), (3, 3), (4, 3), (2, 1)),
+    ((2, 3), (4, 3), (3, 3), (4, 1)),
+    ((4, 3), (2, 3), (3, 3), (4, 1)),
+    ((3, 3), (3, 4), None, (4, 3)),
+    ((4, 1), (1, 5), (5, 1), (2, 3)),
+    ((3, 1), (3, 4), (5, 5), (3, 2)),
+]
+
+
+@pytest.mark.parametrize("reward", ["global", "local"])
+@pytest.mark.parametrize("communication", [False, True])
+def test_batch_equals_the_pettingzoo_env_step_for_step(reward, communication):
+    from rl.envs.box_pushing import BoxPushingBatch
+
+    E = 48
+    batch = BoxPushingBatch(E, reward=reward, communication=communication)
+    rng = np.random.default_rng(1)
+    for round_ in range(4):
+        seeds = np.arange(E) + 1000 * round_
+        batch.reset(seeds)
+        envs = [BoxPushingEnv(reward=reward, communication=communication) for _ in range(E)]
+        for e, env in enumerate(envs):
+            env.reset(seed=int(seeds[e]))
+            if e < len(CRAFTED) and round_ == 0:
+                r1, r2, small, big = CRAFTED[e]
+                place(env, r1, r2, small=small, big=big)
+                batch.load(e, env)
+        obs = batch.observe()
+        for e, env in enumerate(envs):
+            want = env._observe()
+            assert np.array_equal(obs[e], np.stack([want[R1], want[R2]]))
+        for _ in range(16):
+            acts = rng.integers(0, 4, (E, 2))
+            if round_ == 0:  # the crafted boards take the moves that push their boxes
+                acts[: len(CRAFTED)] = [
+                    [RIGHT, UP], [RIGHT, RIGHT], [RIGHT, RIGHT], [RIGHT, RIGHT], [RIGHT, LEFT],
+                    [LEFT, RIGHT], [RIGHT, RIGHT], [RIGHT, UP], [DOWN, UP],
+                ]  # fmt: skip
+            obs, rew, term, trunc, info = batch.step(acts)
+            for e, env in enumerate(envs):
+                if not env.agents:
+                    assert not info["live"][e] and rew[e].tolist() == [0.0, 0.0]
+                    continue
+                o, r, te, tr, inf = env.step({R1: acts[e, 0], R2: acts[e, 1]})
+                assert np.array_equal(obs[e], np.stack([o[R1], o[R2]])), (round_, e)
+                assert rew[e].tolist() == [r[R1], r[R2]], (round_, e)
+                assert (term[e], trunc[e]) == (te[R1], tr[R1])
+                assert np.array_equal(env.robots, batch.robots[e])
+                assert info["pushed_small"][e].tolist() == [
+                    inf[R1]["pushed_small"],
+                    inf[R2]["pushed_small"],
+                ]
+                assert info["collision"][e] == inf[R1]["collision"]
+        assert not batch.live.any()
