@@ -13,7 +13,7 @@ agree, ERRATUM where the report is wrong and why):
 * Examples 4.1-4.3: the box-pushing environment (``rl.envs.BoxPushingEnv``): its rewards against
   the printed ones, the report's contradictions, and a short credit-assignment experiment
   (independent learners under the global reward, local rewards, and local rewards with
-  communication; the table comes from the runs, ``--episodes`` sets their length).
+  communication; the table comes from the runs, ``--iterations`` sets their length).
 
 It writes ``runs/chapter4.rrd``: the hunter's belief step by step (timeline ``step``), one
 box-pushing episode, and the experiment's learning curves. Open it with ``rerun runs/chapter4.rrd``.
@@ -38,7 +38,7 @@ from rl.dec_pomdp import (
     maa_star,
     policy_tree_lines,
 )
-from rl.envs.box_pushing import _MOVES, CELL_VALUES, DIRECTIONS, BoxPushingEnv
+from rl.envs.box_pushing import _MOVES, CELL_VALUES, DIRECTIONS, BoxPushingBatch, BoxPushingEnv
 from rl.pomdp import belief_trajectory, condition_belief, noisy_treasure_hunt, sample_episode
 
 R1, R2 = "robot_1", "robot_2"
@@ -299,107 +299,98 @@ def box_pushing_section(book: Checks) -> None:
 
 # --------------------------------------------------------------- the credit-assignment experiment
 def _features(obs: np.ndarray, nvec: np.ndarray) -> np.ndarray:
-    """One-hot of each observation component, concatenated."""
+    """One-hot of each observation component, concatenated: [..., D] -> [..., sum(nvec)]."""
     offs = np.concatenate([[0], np.cumsum(nvec)[:-1]])
-    x = np.zeros(int(nvec.sum()))
-    x[offs + obs] = 1.0
-    return x
+    X = np.zeros(obs.shape[:-1] + (int(nvec.sum()),))
+    np.put_along_axis(X, obs + offs, 1.0, axis=-1)
+    return X
 
 
 def train_independent(
     setting: str,
-    episodes: int,
+    iterations: int,
     seed: int,
-    lr: float = 0.1,
-    batch: int = 10,
+    boards: int = 128,
+    lr: float = 0.3,
     gamma: float = 0.95,
-    eval_episodes: int = 200,
+    eval_boards: int = 400,
 ) -> dict:
     """Two independent REINFORCE learners on box pushing, each on its own observation and its
-    own reward signal: a linear softmax on one-hot observation features, updated every ``batch``
-    episodes with the discounted reward-to-go, normalised over the batch (the baseline).
+    own reward signal: a linear softmax on one-hot observation features per robot. Each iteration
+    plays ``boards`` episodes at once (:class:`rl.envs.box_pushing.BoxPushingBatch`) and takes one
+    step along sum_t grad log pi(a_t|o_t) A_t, A_t the discounted reward-to-go normalised over
+    the batch (the baseline).
 
     ``setting`` is "global" (Example 4.1's reward), "local" (Example 4.2's) or "local+comm"
-    (Example 4.3's observations). The evaluation always scores Example 4.1's global reward, on
-    unseen starts, sampling actions.
+    (Example 4.3's observations). The evaluation plays ``eval_boards`` unseen starts, sampling
+    actions, and always scores Example 4.1's global reward.
     """
-    reward = "global" if setting == "global" else "local"
     comm = setting == "local+comm"
-    env = BoxPushingEnv(reward=reward, communication=comm, seed=seed)
-    nvec = env.observation_space(R1).nvec
+    reward = "global" if setting == "global" else "local"
+    env = BoxPushingBatch(boards, reward=reward, communication=comm)
+    nvec = env.nvec
     rng = np.random.default_rng(seed)
-    W = [np.zeros((int(nvec.sum()), 4)) for _ in range(2)]
-    buffer: list[list] = [[], []]
+    W = np.zeros((2, int(nvec.sum()), 4))
+
+    def act(obs: np.ndarray):
+        X = _features(obs, nvec)  # [E, 2, F]
+        z = np.einsum("erf,rfa->era", X, W)
+        p = np.exp(z - z.max(-1, keepdims=True))
+        p /= p.sum(-1, keepdims=True)
+        a = np.minimum((rng.random(p.shape[:2])[..., None] > np.cumsum(p, -1)).sum(-1), 3)
+        return X, a, p
+
     curve = []
-
-    def act(i: int, obs: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
-        x = _features(obs, nvec)
-        z = x @ W[i]
-        p = np.exp(z - z.max())
-        p /= p.sum()
-        return int(rng.choice(4, p=p)), x, p
-
-    for ep in range(episodes):
-        obs, _ = env.reset(seed=seed * 100_000 + ep)
-        traj: list[list] = [[], []]
-        rewards: list[list] = [[], []]
-        while env.agents:
-            step = {}
-            for i, a in enumerate((R1, R2)):
-                ai, x, p = act(i, obs[a])
-                step[a] = ai
-                traj[i].append((x, ai, p))
-            obs, rew, *_ = env.step(step)
-            for i, a in enumerate((R1, R2)):
-                rewards[i].append(rew[a])
+    for it in range(iterations):
+        obs = env.reset(seed * 10**6 + it * boards + np.arange(boards))
+        Xs, As, Ps, Rs, Ls = [], [], [], [], []
+        while env.live.any():
+            X, a, p = act(obs)
+            live = env.live.copy()
+            obs, r, *_ = env.step(a)
+            Xs.append(X), As.append(a), Ps.append(p), Rs.append(r), Ls.append(live)
+        R, L = np.array(Rs), np.array(Ls)  # [T, E, 2], [T, E]
+        G, g = np.zeros_like(R), np.zeros(R.shape[1:])
+        for t in range(len(R) - 1, -1, -1):
+            g = R[t] + gamma * g
+            G[t] = g
+        X, A, P = np.array(Xs), np.array(As), np.array(Ps)
         for i in range(2):
-            g, G = 0.0, np.zeros(len(rewards[i]))
-            for t in range(len(G) - 1, -1, -1):
-                g = rewards[i][t] + gamma * g
-                G[t] = g
-            buffer[i] += [(x, ai, p, gt) for (x, ai, p), gt in zip(traj[i], G, strict=True)]
-        curve.append(float(sum(rewards[0])))
-        if (ep + 1) % batch == 0:
-            for i in range(2):
-                X = np.array([b[0] for b in buffer[i]])
-                A = np.array([b[1] for b in buffer[i]])
-                P = np.array([b[2] for b in buffer[i]])
-                Gs = np.array([b[3] for b in buffer[i]])
-                adv = (Gs - Gs.mean()) / (Gs.std() + 1e-8)
-                grad = -P * adv[:, None]
-                grad[np.arange(len(A)), A] += adv
-                W[i] += lr * X.T @ grad / len(A)
-            buffer = [[], []]
-    ev = BoxPushingEnv(reward="global", communication=comm)
-    big = small = coll = pushes = 0
-    ret = []
-    for k in range(eval_episodes):
-        obs, _ = ev.reset(seed=10**7 + k)
-        g = 0.0
-        while ev.agents:
-            obs, rew, _, _, info = ev.step({a: act(i, obs[a])[0] for i, a in enumerate((R1, R2))})
-            g += rew[R1]
-            big += info[R1]["big_delivered"]
-            small += info[R1]["small_delivered"]
-            coll += info[R1]["collision"]
-            pushes += info[R1]["pushed_small"] + info[R2]["pushed_small"]
-        ret.append(g)
-    n = eval_episodes
+            adv = G[..., i][L]
+            adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+            Pi, Ai = P[..., i, :][L], A[..., i][L]
+            grad = -Pi * adv[:, None]
+            grad[np.arange(len(Ai)), Ai] += adv
+            W[i] += lr * X[..., i, :][L].T @ grad / len(Ai)
+        curve.append(float(R[..., 0].sum(0).mean()))
+    ev = BoxPushingBatch(eval_boards, reward="global", communication=comm)
+    obs = ev.reset(10**8 + np.arange(eval_boards))
+    big = small = pushes = coll = ret = 0.0
+    while ev.live.any():
+        _, a, _ = act(obs)
+        obs, r, _, _, info = ev.step(a)
+        big += info["big_delivered"].sum()
+        small += info["small_delivered"].sum()
+        pushes += info["pushed_small"].sum()
+        coll += info["collision"].sum()
+        ret += r[:, 0].sum()
+    n = eval_boards
     return {
         "big_rate": big / n,
         "small_per_ep": small / n,
         "pushes_per_ep": pushes / n,
         "collisions_per_ep": coll / n,
-        "global_return": float(np.mean(ret)),
+        "global_return": ret / n,
         "curve": np.array(curve),
     }
 
 
-def experiment_section(book: Checks, episodes: int, seeds: int) -> dict:
+def experiment_section(book: Checks, iterations: int, seeds: int) -> dict:
     book.section(
-        f"Examples 4.1-4.3: independent learners, {episodes} training episodes x {seeds} seeds"
+        f"Examples 4.1-4.3: independent learners, {iterations} x 128 training episodes x "
+        f"{seeds} seeds"
     )
-    results = {}
+    results, means = {}, {}
     header = (
         f"  {'setting':<12} {'big box rate':>12} {'small/ep':>9} {'pushes/ep':>10} "
         f"{'collisions/ep':>14} {'return':>8}"
@@ -408,11 +399,12 @@ def experiment_section(book: Checks, episodes: int, seeds: int) -> dict:
     for setting in ("random", "global", "local", "local+comm"):
         runs = [
             train_independent("global" if setting == "random" else setting,
-                              0 if setting == "random" else episodes, seed)
+                              0 if setting == "random" else iterations, seed)
             for seed in range(seeds)
         ]  # fmt: skip
         results[setting] = runs
-        m = {k: np.mean([r[k] for r in runs]) for k in runs[0] if k != "curve"}
+        m = {k: float(np.mean([r[k] for r in runs])) for k in runs[0] if k != "curve"}
+        means[setting] = m
         rows.append(
             f"  {setting:<12} {m['big_rate']:>12.3f} {m['small_per_ep']:>9.3f} "
             f"{m['pushes_per_ep']:>10.3f} "
@@ -420,19 +412,26 @@ def experiment_section(book: Checks, episodes: int, seeds: int) -> dict:
         )
     print("\n".join(rows))
     print(
-        "  (evaluation: 200 episodes per seed on unseen starts, actions sampled, scored with "
-        "Example 4.1's global reward; pushes/ep counts Example 4.2's 'moved the small box towards "
-        "the goal', both robots; 'random' is the untrained uniform policy)"
+        "  (evaluation: 400 unseen starts per seed, actions sampled, scored with Example 4.1's "
+        "global reward; pushes/ep counts Example 4.2's 'moved the small box towards the goal', "
+        "both robots; 'random' is the untrained uniform policy)"
     )
+    rand = means["random"]
+    for setting in ("global", "local", "local+comm"):
+        m = means[setting]
+        book.show(
+            f"{setting}: collisions, pushes, return vs random",
+            f"x{m['collisions_per_ep'] / max(rand['collisions_per_ep'], 1e-9):.2f}, "
+            f"x{m['pushes_per_ep'] / max(rand['pushes_per_ep'], 1e-9):.2f}, "
+            f"{m['global_return'] - rand['global_return']:+.2f}",
+        )
     book.show(
         "note",
         "a robot observes only its four neighbouring cells: nothing tells it where G is, so no "
-        "policy on these observations can steer a box to G except by chance and the walls. Compare "
-        "each trained row with 'random': in this short run they are within noise of it. Longer "
-        "runs we tried (4000 episodes, lr 0.3, one seed) made the robots collide less under both "
-        "rewards but push the small box no more often and deliver no big box: these runs do not "
-        "bear out the report's argument that local rewards (and communication) fix the "
-        "credit-assignment problem here",
+        "policy on these observations can steer a box to G except by chance and the walls, and "
+        "the big box (which moves only sideways, from G's row) needs both robots in place at "
+        "once. What can be learnt from these observations is to avoid the other robot; the rows "
+        "above say how far each reward and Example 4.3's communication get with that",
     )
     return results
 
@@ -513,10 +512,10 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
         for seed, run in enumerate(runs):
             if len(run["curve"]) == 0:
                 continue
-            c = np.convolve(run["curve"], np.ones(20) / 20, mode="valid")
+            c = run["curve"]
             rec.send_columns(
                 f"training/{setting.replace('+', '_')}/seed_{seed}",
-                indexes=[rr.TimeColumn("episode", sequence=np.arange(len(c)))],
+                indexes=[rr.TimeColumn("iteration", sequence=np.arange(len(c)))],
                 columns=rr.Scalars.columns(scalars=c),
             )
     rec.log(
@@ -524,7 +523,8 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
         rr.TextDocument(
             "Chapter 4: the noisy treasure hunter's belief (Definition 4.2) along a sampled "
             "episode (red dot: the true state), a box-pushing episode under random actions, and "
-            "learning curves (Dec-Tiger independent learners; box pushing, 20-episode means)."
+            "learning curves (Dec-Tiger independent learners; box pushing, robot 1's mean return per"
+            " iteration of 128 episodes)."
         ),
         static=True,
     )
@@ -536,7 +536,9 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="recording path")
-    parser.add_argument("--episodes", type=int, default=500, help="training episodes per run")
+    parser.add_argument(
+        "--iterations", type=int, default=60, help="training iterations (128 episodes each) per run"
+    )
     parser.add_argument("--seeds", type=int, default=2, help="training seeds per setting")
     parser.add_argument("--tiger-horizon", type=int, default=4)
     args = parser.parse_args(argv)
@@ -544,7 +546,7 @@ def main(argv: list[str] | None = None) -> Checks:
     belief = belief_section(book)
     tiger = tiger_section(book, args.tiger_horizon)
     box_pushing_section(book)
-    experiment = experiment_section(book, args.episodes, args.seeds)
+    experiment = experiment_section(book, args.iterations, args.seeds)
     rrd = args.out if args.out is not None else runs_dir() / "chapter4.rrd"
     write_recording(rrd, belief, tiger, experiment)
     print(f"\nwrote {rrd}")

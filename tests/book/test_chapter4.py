@@ -33,7 +33,7 @@ ERRATA = [
 
 def test_chapter4_checks_errata_table_and_recording(tmp_path, capsys):
     path = tmp_path / "chapter4.rrd"
-    book = chapter4.main(["--out", str(path), "--episodes", "20", "--seeds", "1"])
+    book = chapter4.main(["--out", str(path), "--iterations", "3", "--seeds", "1"])
     out = capsys.readouterr().out
     assert book.agreements == AGREEMENTS
     assert book.errata == ERRATA
