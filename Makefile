@@ -44,3 +44,18 @@ format: setup
 
 clean:
 	rm -rf $(VENV) runs/*.rrd .pytest_cache .ruff_cache .hypothesis
+
+# Mutation testing of the math modules (issue 15; not part of `test` or CI): tests/mutate.py,
+# mutmut 3 in per-module snapshots under runs/mutate/, report in runs/mutate/report*.md.
+# One module: `make mutate MODULE=pgm/graph.py`; mutants at once: JOBS=2.
+MUTATE_STAMP := $(VENV)/.installed-mutate
+MODULE ?=
+JOBS   ?= 2
+
+$(MUTATE_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,mutate]'
+	@touch $@
+
+.PHONY: mutate
+mutate: $(MUTATE_STAMP)
+	$(PY) tests/mutate.py --jobs $(JOBS) $(MODULE)

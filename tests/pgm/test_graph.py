@@ -125,3 +125,80 @@ def test_bad_graphs_and_queries_raise_clear_errors():
         g.neighbours("Z")
     with pytest.raises(ValueError, match="not in the graph"):
         g.separates({"A"}, {"Z"}, set())
+
+
+# The tests below close the gaps the first mutation run of pgm/graph.py found (issue 15,
+# tests/MUTATION.md): tuple vertices, has_edge off the graph, components() by default, the
+# argument each error names, subgraph, equality and repr had no test.
+
+
+def test_a_tuple_vertex_is_one_vertex_wherever_a_set_is_expected():
+    # Grid sites are (r, c): a bare site is one vertex (as_variables' `known`), not two vertices.
+    a, b, c = (0, 0), (0, 1), (1, 1)
+    g = UndirectedGraph([a, b, c], [(a, b), (b, c)])
+    assert g.separates(a, c, b) and not g.separates(a, c, ())
+    assert g.reachable(a) == {a, b, c} and g.reachable(a, b) == {a}
+    assert g.is_clique([a, b]) and not g.is_clique([a, c])
+    assert g.components(c) == [[c]]
+    assert g.subgraph([a, b]) == UndirectedGraph([a, b], [(a, b)])
+
+
+def test_has_edge_is_false_for_a_vertex_outside_the_graph():
+    g = UndirectedGraph(list("AB"), [("A", "B")])
+    assert not g.has_edge("Z", "A") and not g.has_edge("A", "Z")
+
+
+def test_components_default_to_the_whole_graph():
+    g = UndirectedGraph(list("ABCD"), [("A", "C"), ("B", "D")])
+    assert g.components() == [["A", "C"], ["B", "D"]]
+    assert UndirectedGraph(list("AB")).components() == [["A"], ["B"]]
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda g: g.neighbours("Z"), "vertex"),
+        (lambda g: g.reachable("Z"), "sources"),
+        (lambda g: g.reachable("A", "Z"), "blocked set"),
+        (lambda g: g.separates("Z", "A", ()), "I"),
+        (lambda g: g.separates("A", "Z", ()), "J"),
+        (lambda g: g.separates("A", "B", "Z"), "K"),
+        (lambda g: g.components(["Z"]), "within"),
+        (lambda g: g.is_clique(["A", "Z"]), "vertex set"),
+        (lambda g: g.subgraph(["Z"]), "vertices"),
+    ],
+)
+def test_an_unknown_vertex_error_names_the_argument(call, name):
+    g = UndirectedGraph(list("AB"), [("A", "B")])
+    with pytest.raises(ValueError, match=rf"^{name} contains vertices not in the graph: \['Z'\]$"):
+        call(g)
+
+
+@SETTINGS
+@given(st.data())
+def test_subgraph_is_the_induced_subgraph(data):
+    g = data.draw(graphs())
+    keep = subsets(data.draw, g.vertices)
+    sub = g.subgraph(keep)
+    assert sub.vertices == tuple(v for v in g.vertices if v in keep)
+    assert sub.edges == [(u, v) for u, v in g.edges if u in keep and v in keep]
+
+
+def test_equality_is_of_vertex_and_edge_sets_and_repr_shows_both():
+    g = UndirectedGraph(list("ABC"), [("A", "B"), ("B", "C")])
+    assert g == UndirectedGraph(list("CBA"), [("C", "B"), ("B", "A")])  # order is not compared
+    assert g != UndirectedGraph(list("ABC"), [("A", "B")])  # an edge fewer
+    assert g != UndirectedGraph(list("ABC"), [("A", "B"), ("A", "C")])  # same count, other edge
+    assert g != UndirectedGraph(list("ABCD"), [("A", "B"), ("B", "C")])  # a vertex more
+    assert UndirectedGraph(list("AB")) != UndirectedGraph(list("AC"))  # no edges, other vertices
+    assert g.__eq__("ABC") is NotImplemented and g != "ABC"
+    assert repr(g) == "UndirectedGraph(vertices=['A', 'B', 'C'], edges=[('A', 'B'), ('B', 'C')])"
+
+
+def test_vertices_of_mixed_types_need_no_ordering_between_them():
+    # Any hashable is a vertex, and "A" < 1 is a TypeError: every order comes from the vertex list,
+    # including Bron-Kerbosch's choice of pivot.
+    g = UndirectedGraph(["A", 1, (0, 0)], [("A", 1), (1, (0, 0))])
+    assert g.maximal_cliques() == [("A", 1), (1, (0, 0))]
+    assert g.cliques() == [("A",), (1,), ((0, 0),), ("A", 1), (1, (0, 0))]
+    assert g.components() == [["A", 1, (0, 0)]] and g.separates("A", (0, 0), 1)
