@@ -105,3 +105,21 @@ def test_every_method_has_a_command_that_trains_it():
         assert cfg.agent_steps == 1_000_000 and argv[argv.index("--name") + 1] == m.run_name(0)
     names = [m.run_name(s) for m in tables.METHODS for s in m.seeds]
     assert len(set(names)) == len(names)
+
+
+def test_shipped_checkpoints_match_their_commands():
+    """Every learned row's checkpoint is in results/, loads, and came from its command.txt."""
+    import shlex
+
+    from flocking.train import _parser, config_from_args, load_policy
+
+    for m in tables.METHODS:
+        for s in m.seeds:
+            run = tables.RESULTS / m.run_name(s)
+            assert (run / "policy.pt").exists(), f"{run} not shipped"
+            argv = shlex.split((run / "command.txt").read_text())
+            assert argv[:3] == ["python", "-m", "flocking.train"]
+            cfg = config_from_args(_parser().parse_args(argv[3:]))
+            _, desc = load_policy(run)
+            assert desc["train"] == cfg.to_dict(), run
+            assert (run / "metrics.csv").read_text().startswith("iteration,agent_steps")
