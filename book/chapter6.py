@@ -1,12 +1,16 @@
-"""Chapter 6 — Experiments: the metrics, and the classical reference row for Tables 6.1 and 6.2.
+"""Chapter 6 — Experiments: the metrics, the classical reference rows and our learned rows of Tables 6.1-6.2.
 
 Run ``python -m book.chapter6``. It checks Definitions 6.1 (success rate) and 6.2 (flocking order)
-on small cases worked by hand, checks the report's reading of its own Table 6.2, and runs the two
+on small cases worked by hand, checks the report's reading of its own Table 6.2, runs the two
 classical controllers (Reynolds; Olfati-Saber with obstacle avoidance) through the same simulator
-on the report's seven (robots, obstacles) configurations, printing their success rate and
-flocking order beside the report's PPO-AA and simple-method rows. ``--episodes`` sets the number of
-episodes per configuration (the report uses 10; the default here is 2 so that the script runs in
-about a minute on a laptop CPU).
+on the report's seven (robots, obstacles) configurations, and evaluates our learned methods from the
+checkpoints shipped in ``results/`` (the simple method and PPO-AA with the report's constants and
+with ours, PPO-AA with a centralised critic), printing success rate, flocking order and tracking
+distance beside the report's PPO-AA and simple-method rows. It then records our PPO-AA flocking with
+30 robots among 50 obstacles (``runs/chapter6_flock.rrd``, Figure 6.2's view). ``--episodes`` sets
+the episodes per configuration (the report uses 10; the default here is 2 so that the script runs
+in about a minute on a laptop CPU); ``--all-seeds`` pools every shipped training seed. The full
+tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results/tables.txt``).
 """
 
 from __future__ import annotations
