@@ -53,22 +53,29 @@ def _policy_weights(by_action: ActionMajor, pi: np.ndarray) -> tuple[np.ndarray,
     return w.reshape(A * K, S), by_action.successors.reshape(A * K, S)
 
 
+def states_never_terminating(mdp: TabularMDP, weights: np.ndarray) -> str | None:
+    """The states (up to five, as text) that reach no terminal state taking only the actions with
+    ``weights[s, a] > 0`` ([S, A]); None when every state reaches one."""
+    S, A, K = mdp.next_states.shape
+    keep = (weights[:, :, None] * mdp.used_probs) > 0
+    rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
+    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
+    if reach.all():
+        return None
+    bad = np.flatnonzero(~reach)
+    more = f" (and {bad.size - 5} more)" if bad.size > 5 else ""
+    return f"{[mdp.states[i] for i in bad[:5]]}{more}"
+
+
 def _check_proper(mdp: TabularMDP, policy: np.ndarray, what: str) -> None:
     """With gamma = 1 and no horizon, every state must reach a terminal state (Definition 3.5)."""
     if mdp.gamma < 1.0:
         return
-    S, A, K = mdp.next_states.shape
-    w = policy[:, :, None] * mdp.used_probs
-    keep = w > 0
-    rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
-    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
-    if not reach.all():
-        bad = np.flatnonzero(~reach)
-        labels = [mdp.states[i] for i in bad[:5]]
-        more = f" (and {bad.size - 5} more)" if bad.size > 5 else ""
+    bad = states_never_terminating(mdp, policy)
+    if bad is not None:
         raise ValueError(
             f"{what}: gamma = 1 with an infinite horizon, but under this policy the states "
-            f"{labels}{more} never reach a terminal state, so the return (Definition 3.5) is not "
+            f"{bad} never reach a terminal state, so the return (Definition 3.5) is not "
             "defined and Bellman's equation has no unique solution; use gamma < 1 or "
             "finite_horizon_values"
         )

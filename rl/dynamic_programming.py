@@ -16,9 +16,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rl import _linalg
 from rl._checks import check_count, check_positive
-from rl.bellman import action_values, expected_next, policy_evaluation
+from rl.bellman import action_values, expected_next, policy_evaluation, states_never_terminating
 from rl.mdp import TabularMDP
 from rl.tabular_policies import greedy_policy, uniform_policy
 
@@ -62,17 +61,11 @@ def _check_terminal_reachable(mdp: TabularMDP) -> None:
     """With gamma = 1 every state must reach a terminal state under some policy (Def. 3.5)."""
     if mdp.gamma < 1.0:
         return
-    S, A, K = mdp.next_states.shape
-    keep = mdp.used_probs > 0  # any available action, with positive probability
-    rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
-    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
-    if not reach.all():
-        bad = np.flatnonzero(~reach)
-        labels = [mdp.states[i] for i in bad[:5]]
-        more = f" (and {bad.size - 5} more)" if bad.size > 5 else ""
+    bad = states_never_terminating(mdp, np.ones(mdp.next_states.shape[:2]))  # any action
+    if bad is not None:
         raise ValueError(
-            f"value_iteration: gamma = 1 with an infinite horizon, but from the states {labels}"
-            f"{more} no policy reaches a terminal state, so their return (Definition 3.5) is not "
+            f"value_iteration: gamma = 1 with an infinite horizon, but from the states {bad} "
+            "no policy reaches a terminal state, so their return (Definition 3.5) is not "
             "defined and value iteration would not converge; use gamma < 1"
         )
 
