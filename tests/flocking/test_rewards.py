@@ -29,6 +29,26 @@ def inputs(p, target, lidar):
     )
 
 
+def gibbs_inputs(p, velocities=None, collided=None, neighbours=None, radius=1.0):
+    """One step's RewardInputs at positions p [E, N, 2]: target at rest at the origin, no
+    action, LIDAR reading nothing, N_i by distance < radius unless ``neighbours`` is given."""
+    E, N, _ = p.shape
+    d = torch.cdist(p, p)
+    nb = (d < radius) & ~torch.eye(N, dtype=torch.bool) if neighbours is None else neighbours
+    z = torch.zeros_like(p)
+    return RewardInputs(
+        p,
+        z if velocities is None else velocities,
+        torch.zeros(E, 2),
+        torch.zeros(E, 2),
+        z,
+        torch.full((E, N, 12), 0.2),
+        d,
+        nb,
+        torch.zeros(E, N, dtype=torch.bool) if collided is None else collided,
+    )
+
+
 def simple_loop(p0, p1, c0, c1, lidar, cfg):
     E, N, _ = p1.shape
     out = torch.zeros(E, N, dtype=torch.float64)
@@ -126,20 +146,8 @@ def test_make_reward_scheme_refuses_misplaced_coefficients():
 def test_gibbs_reward_is_exp_of_minus_its_terms():
     cfg = FlockingConfig(n_agents=3, n_obstacles=0)
     p = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [3.0, 3.0]]])
-    d = torch.cdist(p, p)
-    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
-    z = torch.zeros_like(p)
-    inp = RewardInputs(
-        p,
-        z,
-        torch.zeros(1, 2),
-        torch.zeros(1, 2),
-        z,
-        torch.full((1, 3, 12), 0.2),
-        d,
-        nb,
-        torch.zeros(1, 3, dtype=torch.bool),
-    )
+    inp = gibbs_inputs(p)
+    nb, z = inp.neighbours, inp.velocities
     rewards, terms = GibbsReward(cfg)(inp)
     assert set(terms) == {"psi_t", "psi_k", "psi_c", "psi_o", "psi_b", "psi_d", "psi_v"}
     want = energies.local_rewards(
@@ -191,13 +199,8 @@ def test_a_scheme_must_return_terms():
 def test_contact_energy_prices_exactly_the_colliding_robots():
     cfg = FlockingConfig(n_agents=3, n_obstacles=0)
     p = torch.tensor([[[0.0, 0.0], [0.1, 0.0], [3.0, 3.0]]])
-    d = torch.cdist(p, p)
-    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
-    z = torch.zeros_like(p)
     hit = torch.tensor([[True, True, False]])
-    inp = RewardInputs(
-        p, z, torch.zeros(1, 2), torch.zeros(1, 2), z, torch.full((1, 3, 12), 0.2), d, nb, hit
-    )
+    inp = gibbs_inputs(p, collided=hit)
     plain, t0 = GibbsReward(cfg)(inp)
     priced, t1 = GibbsReward(cfg, contact_energy=2.0)(inp)
     assert "psi_x" not in t0 and torch.equal(t1["psi_x"], torch.tensor([[2.0, 2.0, 0.0]]))
@@ -210,20 +213,7 @@ def test_log_form_is_minus_the_energy_and_keeps_the_per_step_maximiser():
     cfg = FlockingConfig(n_agents=3, n_obstacles=0)
     g = torch.Generator().manual_seed(1)
     p = torch.rand(4, 3, 2, generator=g)
-    d = torch.cdist(p, p)
-    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
-    z = torch.zeros_like(p)
-    inp = RewardInputs(
-        p,
-        z,
-        torch.zeros(4, 2),
-        torch.zeros(4, 2),
-        z,
-        torch.full((4, 3, 12), 0.2),
-        d,
-        nb,
-        torch.zeros(4, 3, dtype=torch.bool),
-    )
+    inp = gibbs_inputs(p)
     r_exp, terms = GibbsReward(cfg)(inp)
     r_log, _ = GibbsReward(cfg, form="log")(inp)
     assert torch.allclose(r_log, -sum(terms.values()))
@@ -238,20 +228,8 @@ def test_alignment_energy_is_the_heading_disagreement_of_definition_6_2():
     cfg = FlockingConfig(n_agents=3, n_obstacles=0)
     p = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [5.0, 5.0]]])
     v = torch.tensor([[[1.0, 0.0], [0.0, 2.0], [1.0, 1.0]]])  # robots 0, 1 at right angles
-    d = torch.cdist(p, p)
-    nb = (d < cfg.interaction_range) & ~torch.eye(3, dtype=torch.bool)
-    z = torch.zeros_like(p)
-    inp = RewardInputs(
-        p,
-        v,
-        torch.zeros(1, 2),
-        torch.zeros(1, 2),
-        z,
-        torch.full((1, 3, 12), 0.2),
-        d,
-        nb,
-        torch.zeros(1, 3, dtype=torch.bool),
-    )
+    inp = gibbs_inputs(p, velocities=v)
+    nb = inp.neighbours
     _, terms = GibbsReward(cfg, alignment_energy=0.5)(inp)
     assert torch.allclose(terms["psi_a"], torch.tensor([[0.5, 0.5, 0.0]]))  # 0.5 (1 - cos 90°)
     v2 = torch.tensor([[[1.0, 0.0], [3.0, 0.0], [1.0, 1.0]]])
@@ -268,20 +246,7 @@ def test_alignment_energy_is_the_heading_disagreement_of_definition_6_2():
 def test_tracking_floor_removes_the_pull_within_c_t2_only():
     cfg = FlockingConfig(n_agents=2, n_obstacles=0)
     p = torch.tensor([[[0.3, 0.0], [2.0, 0.0]]])  # 0.3 m and 2 m from the target at the origin
-    d = torch.cdist(p, p)
-    nb = torch.zeros(1, 2, 2, dtype=torch.bool)
-    z = torch.zeros_like(p)
-    inp = RewardInputs(
-        p,
-        z,
-        torch.zeros(1, 2),
-        torch.zeros(1, 2),
-        z,
-        torch.full((1, 2, 12), 0.2),
-        d,
-        nb,
-        torch.zeros(1, 2, dtype=torch.bool),
-    )
+    inp = gibbs_inputs(p, neighbours=torch.zeros(1, 2, 2, dtype=torch.bool))
     k = GibbsCoefficients()
     _, plain = GibbsReward(cfg, k)(inp)
     _, floored = GibbsReward(cfg, k, tracking_floor=True)(inp)
