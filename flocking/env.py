@@ -347,10 +347,8 @@ class FlockingEnv:
             )
         return actions
 
-    def _state_info(self, dist: Tensor | None = None, nbrs: Tensor | None = None) -> dict[str, Any]:
+    def _state_info(self, nbrs: Tensor) -> dict[str, Any]:
         w = self.world
-        if nbrs is None:
-            dist, nbrs = self._distances()
         return dict(
             positions=w.positions,
             velocities=w.velocities,
@@ -407,7 +405,7 @@ class FlockingEnv:
             if mask.shape != (self.n_envs,) or mask.dtype != torch.bool:
                 raise ValueError(f"reset_mask must be a bool tensor of shape ({self.n_envs},)")
         dist, nbrs = self._reset_envs(mask)
-        return self._observe(dist, nbrs), self._state_info(dist, nbrs)
+        return self._observe(dist, nbrs), self._state_info(nbrs)
 
     def step(
         self, actions: Tensor | np.ndarray, action_distributions: Tensor | None = None
@@ -443,7 +441,7 @@ class FlockingEnv:
             "robot_collisions": contacts.robot,
             "obstacle_collisions": contacts.obstacle,
         }
-        info.update(self._state_info(dist, nbrs))
+        info.update(self._state_info(nbrs))
         terminated = torch.zeros(self.n_envs, dtype=torch.bool, device=self.device)
         truncated = self._steps >= self.config.episode_length
         done = terminated | truncated

@@ -255,10 +255,6 @@ class Evaluation:
     tracking_std: float = math.nan
     seeds: int = 1  # training seeds pooled in the cell (1 for a controller)
 
-    @property
-    def controller(self) -> str:  # the name the classical rows used
-        return self.method
-
 
 def _std(x: Tensor) -> float:
     x = x[~x.isnan()]

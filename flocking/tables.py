@@ -31,7 +31,7 @@ import shlex
 import shutil
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -51,6 +51,7 @@ from flocking.evaluation import (
 __all__ = ["METHODS", "Method", "evaluate_runs", "main", "run_job", "train_jobs"]
 
 RESULTS = Path(__file__).resolve().parent.parent / "results"
+METRICS = tuple(f.name for f in fields(EpisodeMetrics))  # success, order, tracking, returns
 # One shared policy per run, trained on these configurations in turn (flocking.train --mix).
 TRAIN_CONFIGURATIONS: tuple[tuple[int, int], ...] = ((10, 20), (30, 50))
 
@@ -156,11 +157,9 @@ def _evaluate_job(
     base = FlockingConfig()
     out = {}
     for n, o in configurations:
-        from dataclasses import replace
-
         config = replace(base, n_agents=n, n_obstacles=o)
         m = rollout(actor, config, episodes, steps=steps, seed=seed)
-        out[f"{n},{o}"] = {k: getattr(m, k).tolist() for k in ("success", "order", "tracking")}
+        out[f"{n},{o}"] = {k: getattr(m, k).tolist() for k in METRICS}
     return out
 
 
@@ -229,10 +228,7 @@ def evaluate_runs(
         mine = [(out, path) for out, (mm, _, path) in zip(outs, owners, strict=True) if mm is m]
         for n, o in configurations:
             metrics = [
-                EpisodeMetrics(
-                    *(torch.tensor(out[f"{n},{o}"][k]) for k in ("success", "order", "tracking")),
-                    torch.zeros(episodes),
-                )
+                EpisodeMetrics(*(torch.tensor(out[f"{n},{o}"][k]) for k in METRICS))
                 for out, _ in mine
             ]
             results.append(

@@ -46,7 +46,7 @@ from flocking.config import FlockingConfig
 from flocking.energies import GibbsCoefficients
 from flocking.env import FlockingEnv
 from flocking.evaluation import EVALUATION_SEED
-from flocking.metrics import flocking_order
+from flocking.metrics import neighbour_alignment
 from flocking.policies import AttentionPolicy, MLPPolicy, policy_from_config
 from flocking.rewards import GibbsReward, RewardScheme, SimpleReward
 from rl.ppo import PPO, NonFiniteLossError, PPOConfig
@@ -262,9 +262,12 @@ class EpisodeMetricsEnv:
     def step(self, actions: Tensor, **kwargs: Any) -> tuple[Any, Tensor, Tensor, Tensor, dict]:
         obs, rew, term, trunc, info = self.env.step(actions, **kwargs)
         self._collided |= info["collisions"]
-        order = flocking_order(info["velocities"], info["neighbours"])  # this step, NaN if none
-        ok = ~order.isnan()
-        self._order_sum += torch.where(ok, order, 0.0)
+        # Def. 6.2 at this step over the robots with a neighbour (flocking_order's inner average,
+        # without its input checks: they would cost a device sync per step)
+        per_robot, has = neighbour_alignment(info["velocities"], info["neighbours"])
+        n_has = has.sum(-1)
+        ok = n_has > 0
+        self._order_sum += (per_robot * has).sum(-1) / n_has.clamp_min(1)
         self._order_steps += ok.float()
         late = info["step"] > self.env.config.episode_length // 2
         d = torch.linalg.vector_norm(
@@ -275,9 +278,8 @@ class EpisodeMetricsEnv:
         for name, value in info["reward_terms"].items():
             acc = self._terms.setdefault(name, torch.zeros_like(value))
             acc += value
-        done = term | trunc
-        if bool(done.any()):
-            self._record(done)
+        if info["final_observations"] is not None:  # the env's own "some episode ended" (no sync)
+            self._record(term | trunc)
         return obs, rew, term, trunc, info
 
     def _record(self, done: Tensor) -> None:
@@ -366,14 +368,20 @@ def make_env(
 def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any]:
     flock = cfg.flocking_config()
     coeffs = cfg.gibbs_coefficients()
+    scheme = make_reward(cfg, flock)
     return {
         "train": cfg.to_dict(),
         "flocking": json.loads(json.dumps(dataclasses.asdict(flock))),
         "gibbs_coefficients": None if coeffs is None else dataclasses.asdict(coeffs),
-        "contact_energy": getattr(make_reward(cfg, flock), "contact_energy", None),
-        "reward_form": getattr(make_reward(cfg, flock), "form", None),
-        "alignment_energy": getattr(make_reward(cfg, flock), "alignment_energy", None),
-        "tracking_floor": getattr(make_reward(cfg, flock), "tracking_floor", None),
+        **{
+            key: getattr(scheme, attr, None)
+            for key, attr in (
+                ("contact_energy", "contact_energy"),
+                ("reward_form", "form"),
+                ("alignment_energy", "alignment_energy"),
+                ("tracking_floor", "tracking_floor"),
+            )
+        },
         "ppo": dataclasses.asdict(cfg.ppo_config()),
         "policy": policy.policy_config(),  # type: ignore[operator]
     }

@@ -283,7 +283,7 @@ def test_bad_parameters_are_refused():
 
 def test_evaluate_controllers_on_tiny_settings(capsys):
     results = evaluate_controllers(configurations=((3, 2), (4, 0)), episodes=2, steps=15, seed=1)
-    assert [(r.controller, r.n_agents, r.n_obstacles) for r in results] == [
+    assert [(r.method, r.n_agents, r.n_obstacles) for r in results] == [
         ("Reynolds", 3, 2),
         ("Olfati-Saber", 3, 2),
         ("Reynolds", 4, 0),
