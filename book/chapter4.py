@@ -40,6 +40,7 @@ from rl.dec_pomdp import (
 )
 from rl.envs.box_pushing import _MOVES, CELL_VALUES, DIRECTIONS, BoxPushingBatch, BoxPushingEnv
 from rl.pomdp import belief_trajectory, condition_belief, noisy_treasure_hunt, sample_episode
+from rl.reinforce_algorithms import discounted_returns
 
 R1, R2 = "robot_1", "robot_2"
 
@@ -298,14 +299,6 @@ def box_pushing_section(book: Checks) -> None:
 
 
 # --------------------------------------------------------------- the credit-assignment experiment
-def _features(obs: np.ndarray, nvec: np.ndarray) -> np.ndarray:
-    """One-hot of each observation component, concatenated: [..., D] -> [..., sum(nvec)]."""
-    offs = np.concatenate([[0], np.cumsum(nvec)[:-1]])
-    X = np.zeros(obs.shape[:-1] + (int(nvec.sum()),))
-    np.put_along_axis(X, obs + offs, 1.0, axis=-1)
-    return X
-
-
 def train_independent(
     setting: str,
     iterations: int,
@@ -333,7 +326,7 @@ def train_independent(
     W = np.zeros((2, int(nvec.sum()), 4))
 
     def act(obs: np.ndarray):
-        X = _features(obs, nvec)  # [E, 2, F]
+        X = env.features(obs)  # [E, 2, F]
         z = np.einsum("erf,rfa->era", X, W)
         p = np.exp(z - z.max(-1, keepdims=True))
         p /= p.sum(-1, keepdims=True)
@@ -350,10 +343,7 @@ def train_independent(
             obs, r, *_ = env.step(a)
             Xs.append(X), As.append(a), Ps.append(p), Rs.append(r), Ls.append(live)
         R, L = np.array(Rs), np.array(Ls)  # [T, E, 2], [T, E]
-        G, g = np.zeros_like(R), np.zeros(R.shape[1:])
-        for t in range(len(R) - 1, -1, -1):
-            g = R[t] + gamma * g
-            G[t] = g
+        G = discounted_returns(R.reshape(len(R), -1), gamma).reshape(R.shape)  # (3.2)
         X, A, P = np.array(Xs), np.array(As), np.array(Ps)
         for i in range(2):
             adv = G[..., i][L]

@@ -474,6 +474,14 @@ class BoxPushingBatch:
         rel = self.robots[:, ::-1] - self.robots + self.size - 1
         return np.concatenate([own, own[:, ::-1], rel], axis=-1)
 
+    def features(self, obs: np.ndarray) -> np.ndarray:
+        """One-hot of each observation component, concatenated: [..., D] -> [..., sum(nvec)]
+        float32 (the input of a linear or neural policy)."""
+        offs = np.concatenate([[0], np.cumsum(self.nvec)[:-1]])
+        x = np.zeros(obs.shape[:-1] + (int(self.nvec.sum()),), dtype=np.float32)
+        np.put_along_axis(x, obs + offs, 1.0, axis=-1)
+        return x
+
     def step(self, actions: Any):
         a = np.asarray(actions)
         if a.shape != (self.n_envs, 2) or a.min() < 0 or a.max() > 3:

@@ -286,3 +286,18 @@ def test_batch_equals_the_pettingzoo_env_step_for_step(reward, communication):
                 ]
                 assert info["collision"][e] == inf[R1]["collision"]
         assert not batch.live.any()
+
+
+def test_features_are_one_hot_per_observation_component():
+    from rl.envs.box_pushing import BoxPushingBatch
+
+    batch = BoxPushingBatch(3, communication=True)
+    obs = batch.reset([0, 1, 2])
+    x = batch.features(obs)
+    assert x.shape == (*obs.shape[:-1], int(batch.nvec.sum())) and x.dtype == np.float32
+    offs = np.concatenate([[0], np.cumsum(batch.nvec)[:-1]])
+    for e in range(3):  # loop oracle: component k's value v lights column offs[k] + v
+        for i in range(2):
+            want = np.zeros(int(batch.nvec.sum()), np.float32)
+            want[offs + obs[e, i]] = 1.0
+            assert np.array_equal(x[e, i], want)

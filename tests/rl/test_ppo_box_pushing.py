@@ -20,13 +20,10 @@ class TorchBoxPushing:
         self.batch = BoxPushingBatch(n_envs, reward=reward)
         self.n_envs = n_envs
         self._seed = seed * 100_000
-        self._offs = np.concatenate([[0], np.cumsum(self.batch.nvec)[:-1]])
         self.dim = int(self.batch.nvec.sum())
 
     def _features(self, obs: np.ndarray) -> torch.Tensor:
-        x = np.zeros(obs.shape[:-1] + (self.dim,), dtype=np.float32)
-        np.put_along_axis(x, obs + self._offs, 1.0, axis=-1)
-        return torch.from_numpy(x)
+        return torch.from_numpy(self.batch.features(obs))
 
     def _next_seed(self) -> int:
         self._seed += 1
