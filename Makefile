@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test demo bench lint format clean
+.PHONY: setup test demo bench lint format clean exercise
 
 setup: $(STAMP)
 
@@ -33,6 +33,12 @@ bench: $(BENCH_STAMP)
 	@for f in tests/bench/bench_*.py; do \
 		echo "=== $$f ==="; $(PY) $$f || exit 1; \
 	done
+
+# One exercise's check (book/exercises/): `make exercise N=3.1`; `python -m book.exercises list`.
+N ?=
+exercise: setup
+	@test -n "$(N)" || { echo "usage: make exercise N=3.1  (python -m book.exercises list shows them)"; exit 1; }
+	@$(PY) -m book.exercises check $(N)
 
 lint: setup
 	$(PY) -m ruff check .

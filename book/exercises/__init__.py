@@ -1,0 +1,159 @@
+"""Exercises that extend the report, one starter file each, with a check that says what is wrong.
+
+Each exercise is a starter ``book/exercises/exN_M_<name>.py`` with ``# %%`` cells (it opens as a
+notebook in Jupyter via jupytext, and in VS Code) and one or more gaps marked ``TODO(student)``
+that raise ``NotImplementedError`` until filled in. Edit the starter in place, then::
+
+    python -m book.exercises list          # every exercise
+    python -m book.exercises check 3.1     # or: make exercise N=3.1
+    python -m book.exercises check 3.1 --solution   # the reference solution, for comparison
+
+A check imports the starter, calls its functions, and compares them with an oracle in the project
+(``rl.policy_evaluation``, ``pgm.markov_properties``, ``flocking.metrics`` ...): it prints either
+what is wrong — which value, expected and got, and a hint — or what the exercise has shown. Reference
+solutions live apart, in ``book/exercises/solutions/``.
+
+>>> [e.id for e in EXERCISES.values() if e.chapter == 3]
+['3.1', '3.2', '3.3']
+>>> EXERCISES["3.1"].path
+'book/exercises/ex3_1_second_pit.py'
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from dataclasses import dataclass
+from types import ModuleType
+
+from book.exercises._checking import CheckFailure, StudentError, shown_path
+
+
+@dataclass(frozen=True)
+class Exercise:
+    """One exercise: its id ("3.1"), title, chapter, starter module and check.
+
+    ``check`` is ``"module:function"`` inside ``book.exercises.checks`` (imported only when run, so
+    ``list`` stays fast); the function takes the student's module and returns a note on success.
+    """
+
+    id: str
+    title: str
+    chapter: int
+    module: str
+    check: str
+    summary: str
+
+    @property
+    def path(self) -> str:
+        """The starter file, relative to the repository root."""
+        return f"book/exercises/{self.module}.py"
+
+    @property
+    def solution_path(self) -> str:
+        """The reference solution, relative to the repository root."""
+        return f"book/exercises/solutions/{self.module}.py"
+
+    def check_function(self):
+        """The check, imported."""
+        mod, fn = self.check.split(":")
+        return getattr(importlib.import_module(f"book.exercises.checks.{mod}"), fn)
+
+
+@dataclass(frozen=True)
+class Result:
+    """What ``check`` reports: ``status`` is "passed", "wrong", "not started" or "error"."""
+
+    exercise: Exercise
+    status: str
+    message: str
+
+    @property
+    def passed(self) -> bool:
+        return self.status == "passed"
+
+    def __str__(self) -> str:
+        head = f"exercise {self.exercise.id} ({self.exercise.title}): {self.status}"
+        return f"{head}\n{self.message}" if self.message else head
+
+
+def _register(*exercises: Exercise) -> dict[str, Exercise]:
+    return {e.id: e for e in exercises}
+
+
+EXERCISES: dict[str, Exercise] = _register(
+    Exercise(
+        "3.1",
+        "A second pit in the treasure hunt",
+        3,
+        "ex3_1_second_pit",
+        "ch3:second_pit",
+        "Build T and R of Example 3.1 with a second pit at (2,1) and solve Bellman's equation "
+        "(3.1) as a linear system.",
+    ),
+    Exercise(
+        "3.2",
+        "The gamma^t factor the printed REINFORCE omits",
+        3,
+        "ex3_2_gamma_t",
+        "ch3:gamma_t",
+        "One episode's REINFORCE gradient with and without gamma^t; only with it does the "
+        "average match Theorem 3.1's exact gradient when gamma < 1.",
+    ),
+    Exercise(
+        "3.3",
+        "REINFORCE's learned baseline against the true v_pi",
+        3,
+        "ex3_3_learned_baseline",
+        "ch3:learned_baseline",
+        "Algorithm 2's w-update for a tabular baseline V(s, w); run under a fixed policy it "
+        "learns v_pi of Bellman's equation.",
+    ),
+)
+
+
+def _module_name(exercise: Exercise, solution: bool) -> str:
+    return f"book.exercises.{'solutions.' if solution else ''}{exercise.module}"
+
+
+def load(exercise: Exercise, solution: bool = False) -> ModuleType:
+    """Import (afresh) the starter, or with ``solution`` the reference, of ``exercise``."""
+    name = _module_name(exercise, solution)
+    sys.modules.pop(name, None)  # the student may have edited it since
+    return importlib.import_module(name)
+
+
+def run_module(exercise: Exercise, module: ModuleType) -> Result:
+    """Run ``exercise``'s check on an already imported module (tests plant wrong answers here)."""
+    try:
+        note = exercise.check_function()(module)
+    except CheckFailure as failure:
+        return Result(exercise, failure.status, str(failure))
+    return Result(exercise, "passed", note or "")
+
+
+def run_check(exercise_id: str, solution: bool = False) -> Result:
+    """Import the starter (or the reference solution) of an exercise and run its check."""
+    exercise = get(exercise_id)
+    path = exercise.solution_path if solution else exercise.path
+    try:
+        module = load(exercise, solution)
+    except SyntaxError as err:
+        where = f"{shown_path(err.filename or path)}:{err.lineno}"
+        return Result(exercise, "error", f"{where}: SyntaxError: {err.msg}")
+    except Exception as err:  # noqa: BLE001 - reported as one line
+        return Result(exercise, "error", str(StudentError(err, path, "<module>")))
+    return run_module(exercise, module)
+
+
+def get(exercise_id: str) -> Exercise:
+    """The exercise with this id, or a ValueError listing the ids."""
+    try:
+        return EXERCISES[exercise_id]
+    except KeyError:
+        raise ValueError(
+            f"no exercise {exercise_id!r}; the exercises are {', '.join(EXERCISES)}"
+        ) from None
+
+
+__all__ = ["EXERCISES", "Exercise", "Result", "get", "load", "run_check", "run_module"]

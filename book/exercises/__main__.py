@@ -1,0 +1,51 @@
+"""``python -m book.exercises list`` and ``python -m book.exercises check N [--solution]``.
+
+``check`` exits 0 when the exercise passes and 1 otherwise, printing in plain words what is wrong.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from book.exercises import EXERCISES, get, run_check
+
+
+def list_exercises() -> str:
+    """One line per exercise: id, title and starter file, grouped by chapter."""
+    lines, chapter = [], None
+    for e in EXERCISES.values():
+        if e.chapter != chapter:
+            chapter = e.chapter
+            lines.append(f"Chapter {chapter}")
+        lines.append(f"  {e.id:4} {e.title}")
+        lines.append(f"       {e.path}")
+    lines.append("check one with: python -m book.exercises check N   (or: make exercise N=N)")
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m book.exercises", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    sub.add_parser("list", help="list the exercises")
+    check = sub.add_parser("check", help="check an exercise")
+    check.add_argument("id", help="the exercise, e.g. 3.1")
+    check.add_argument(
+        "--solution", action="store_true", help="check the reference solution instead"
+    )
+    args = parser.parse_args(argv)
+    if args.command == "list":
+        print(list_exercises())
+        return 0
+    try:
+        get(args.id)
+    except ValueError as err:
+        print(err)
+        return 1
+    result = run_check(args.id, solution=args.solution)
+    print(result)
+    return 0 if result.passed else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Reference solutions of the exercises: the starters of ``book/exercises/`` with the gaps filled."""

@@ -1,0 +1,167 @@
+"""book/exercises: every reference passes its check, every untouched starter fails it as intended,
+planted wrong answers get "expected ... got ..." naming the value, and the command line works."""
+
+from __future__ import annotations
+
+import re
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import rl
+from book.exercises import EXERCISES, load, run_check, run_module
+from book.exercises.__main__ import main
+
+ROOT = Path(__file__).resolve().parents[2]
+IDS = list(EXERCISES)
+
+
+def test_every_chapter_with_code_has_two_to_four_exercises():
+    for chapter in sorted({e.chapter for e in EXERCISES.values()}):
+        n = sum(e.chapter == chapter for e in EXERCISES.values())
+        assert 2 <= n <= 4, (chapter, n)
+
+
+@pytest.mark.parametrize("exercise_id", IDS)
+def test_reference_solution_passes(exercise_id):
+    result = run_check(exercise_id, solution=True)
+    assert result.passed, str(result)
+    assert result.message  # it says what the exercise has shown
+
+
+@pytest.mark.parametrize("exercise_id", IDS)
+def test_untouched_starter_says_not_started(exercise_id):
+    e = EXERCISES[exercise_id]
+    result = run_check(exercise_id)
+    assert result.status == "not started", str(result)
+    assert result.message.startswith(
+        f"not started yet: fill in the gap marked TODO in {e.path} (function "
+    )
+
+
+@pytest.mark.parametrize("exercise_id", IDS)
+def test_starter_and_solution_files(exercise_id):
+    """Both open as notebooks (# %% cells); the starter marks its gaps, the solution has none."""
+    e = EXERCISES[exercise_id]
+    starter = (ROOT / e.path).read_text()
+    solution = (ROOT / e.solution_path).read_text()
+    for text in (starter, solution):
+        assert text.startswith("# %% [markdown]\n")
+        assert text.count("\n# %%\n") >= 2
+    assert "TODO(student)" in starter and "raise NotImplementedError" in starter
+    assert "TODO(student)" not in solution and "NotImplementedError" not in solution
+    # the starter is the solution with gaps: every function of the solution is in the starter
+    defs = re.findall(r"^def (\w+)", solution, flags=re.M)
+    assert defs and defs == re.findall(r"^def (\w+)", starter, flags=re.M)
+
+
+def _planted(exercise_id: str, **functions) -> str:
+    """The check's message for the reference solution with some functions replaced."""
+    e = EXERCISES[exercise_id]
+    ref = load(e, solution=True)
+    fake = types.ModuleType(ref.__name__)
+    fake.__dict__.update(ref.__dict__)
+    fake.__dict__.update(functions)
+    result = run_module(e, fake)
+    assert result.status == "wrong", str(result)
+    return result.message
+
+
+# ---------------------------------------------------------------- planted wrong answers, Ch 3
+
+
+def test_3_1_one_pit_only_names_the_reward():
+    msg = _planted("3.1", second_pit_mdp=lambda: rl.treasure_hunt())
+    assert msg.startswith("rewards[s=(1, 1), a=down, s'=(2, 1)]: expected -5, got 1 (the first of")
+    assert "hint: R(s', a, s) = -5 when s' is either pit" in msg
+
+
+def test_3_1_values_without_the_discount_structure():
+    def bellman_values(mdp, policy):  # forgets the terminal state: v = r_pi everywhere
+        return np.einsum("sa,sat,sat->s", policy, mdp.transitions, mdp.rewards)
+
+    msg = _planted("3.1", bellman_values=bellman_values)
+    assert msg.startswith("bellman_values(mdp, the uniform policy)[(1, 1)]: expected -20, got -")
+
+
+def test_3_2_missing_weight_is_named():
+    ref = load(EXERCISES["3.2"], solution=True)
+
+    def reinforce_gradient(logits, states, actions, rewards, gamma, discount_weight):
+        return ref.reinforce_gradient(logits, states, actions, rewards, gamma, False)
+
+    msg = _planted("3.2", reinforce_gradient=reinforce_gradient)
+    assert "reinforce_gradient(..., discount_weight=True) on a " in msg
+    assert ": expected " in msg and ", got " in msg and "hint: g_t = " in msg
+
+
+def test_3_3_vectorised_update_misses_repeated_visits():
+    def baseline_update(w, states, returns, alpha):
+        w = np.array(w, dtype=float)
+        w[states] += alpha * (np.asarray(returns) - w[states])
+        return w
+
+    msg = _planted("3.3", baseline_update=baseline_update)
+    assert "on an episode that visits" in msg and "more than once" in msg
+    assert "hint: Algorithm 2 updates w after every step t" in msg
+
+
+# ---------------------------------------------------------------- errors in student code
+
+
+def test_student_exception_is_one_line_with_file_and_line():
+    def second_pit_mdp():
+        return 1 / 0
+
+    e = EXERCISES["3.1"]
+    ref = load(e, solution=True)
+    fake = types.ModuleType(ref.__name__)
+    fake.__dict__.update(ref.__dict__)
+    fake.__file__ = __file__
+    fake.second_pit_mdp = second_pit_mdp
+    result = run_module(e, fake)
+    assert result.status == "error"
+    assert re.fullmatch(
+        r"your code raised ZeroDivisionError: division by zero at "
+        r"tests/book/test_exercises\.py:\d+ \(in second_pit_mdp\)",
+        result.message,
+    )
+
+
+def test_syntax_error_in_a_starter_is_reported_with_its_line(tmp_path, monkeypatch):
+    import book.exercises as ex
+
+    (tmp_path / "ex_broken.py").write_text("x = 1\ndef f(:\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(ex, "_module_name", lambda exercise, solution: "ex_broken")
+    result = run_check("3.1")
+    assert result.status == "error"
+    assert re.search(r"ex_broken\.py:2: SyntaxError: ", result.message), result.message
+
+
+# ---------------------------------------------------------------- the command line
+
+
+def test_list_prints_every_exercise(capsys):
+    assert main(["list"]) == 0
+    out = capsys.readouterr().out
+    for e in EXERCISES.values():
+        assert f"  {e.id:4} {e.title}\n       {e.path}\n" in out
+    for chapter in sorted({e.chapter for e in EXERCISES.values()}):
+        assert f"Chapter {chapter}\n" in out
+
+
+def test_check_exit_codes_and_messages(capsys):
+    assert main(["check", "3.1", "--solution"]) == 0
+    assert "exercise 3.1 (A second pit in the treasure hunt): passed\n" in capsys.readouterr().out
+    assert main(["check", "3.1"]) == 1
+    out = capsys.readouterr().out
+    assert (
+        "not started yet: fill in the gap marked TODO in book/exercises/ex3_1_second_pit.py" in out
+    )
+    assert main(["check", "7.7"]) == 1
+    assert capsys.readouterr().out.startswith(
+        "no exercise '7.7'; the exercises are " + ", ".join(EXERCISES)
+    )
