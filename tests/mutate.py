@@ -83,6 +83,18 @@ TESTS: dict[str, tuple[str, ...]] = {
 KILLED = ("killed", "timeout", "segfault")
 
 
+def pinned_tests(module: str) -> str:
+    """The file of tests written to kill ``module``'s survivors: ``tests/<pkg>/test_pinned_<name>.py``."""
+    package, *_, name = module.removesuffix(".py").split("/")
+    return f"tests/{package}/test_pinned_{name}.py"
+
+
+def test_files(module: str) -> tuple[str, ...]:
+    """``module``'s test subset: its ``TESTS`` entry and its pinned tests, where they exist."""
+    pinned = pinned_tests(module)
+    return (*TESTS[module], pinned) if (ROOT / pinned).is_file() else TESTS[module]
+
+
 def campaign_modules() -> list[str]:
     """The modules of the campaign: ``[tool.mutmut] only_mutate`` in pyproject.toml."""
     return list(_mutmut_config()["only_mutate"])
@@ -114,7 +126,7 @@ def _snapshot(module: str) -> Path:
     text = re.sub(r"(?ms)^\[tool\.mutmut\]\n.*?(?=^\[|\Z)", "", text)
     settings = dict(_mutmut_config())
     settings["only_mutate"] = [module]
-    settings["pytest_add_cli_args_test_selection"] = list(TESTS[module])
+    settings["pytest_add_cli_args_test_selection"] = list(test_files(module))
     section = "\n".join(f"{k} = {_toml(v)}" for k, v in settings.items())
     (work / "pyproject.toml").write_text(f"{text.rstrip()}\n\n[tool.mutmut]\n{section}\n")
     return work
@@ -201,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     results = []
     for module in modules:
-        print(f"=== {module}: {', '.join(TESTS[module])}", flush=True)
+        print(f"=== {module}: {', '.join(test_files(module))}", flush=True)
         r = run_module(module, args.jobs)
         results.append(r)
         print(

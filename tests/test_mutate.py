@@ -60,3 +60,14 @@ def test_the_campaign_is_not_part_of_the_suite():
     ci = ROOT / ".ci" / "run"
     if ci.exists():
         assert "mutate" not in ci.read_text()
+
+
+def test_every_pinned_test_file_belongs_to_a_campaign_module_and_joins_its_subset():
+    pinned = {mutate.pinned_tests(m): m for m in mutate.campaign_modules()}
+    for path in sorted(ROOT.glob("tests/*/test_pinned_*.py")):
+        name = str(path.relative_to(ROOT))
+        assert name in pinned, f"{name} matches no module of the campaign"
+        assert name in mutate.test_files(pinned[name])
+    assert (
+        mutate.pinned_tests("pgm/inference/mean_field.py") == "tests/pgm/test_pinned_mean_field.py"
+    )
