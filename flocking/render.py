@@ -19,11 +19,15 @@ entity                archetype        what
 /metrics/<name>       Scalars          per-step metrics (success rate, flocking order, reward ...)
 ===================== ================ ============================================================
 
-Figure 5.2 is a time-series view whose x axis is the distance: the timeline ``distance_mm`` runs over
-d_ij in millimetres (Rerun timelines are integers or times), with series ``/figure_5_2/psi_d``, the
-well's floor ``/figure_5_2/minimum`` (= -c_p1) and ``/figure_5_2/mirror`` = psi_d(2 d_r - d), the
+Figure 5.2 is a static :class:`Plot` in a 2D view (Rerun's time-series views plot against the one
+active timeline and title no axis): ``/figure_5_2/series/psi_d`` over d_ij in metres, its floor
+``/figure_5_2/series/minimum`` (= -c_p1) and ``/figure_5_2/series/mirror`` = psi_d(2 d_r - d), the
 curve reflected about d_r: where ``psi_d`` lies above its mirror (d < d_r) Proposition 5.1's
 asymmetry shows.
+
+Every recording of the project follows one look (:func:`figure_blueprint`): the figure's views beside
+a text panel (``/description``: which report figure it is and what it shows), opening on the
+timeline its views need, with each series in its one colour from :data:`PALETTE`.
 """
 
 from __future__ import annotations
@@ -75,6 +79,241 @@ def start_recording(
 
 
 # --------------------------------------------------------------------------------------------------
+# one look for every recording: a palette, static line plots with titled axes, a description panel
+
+# A series keeps its colour in every panel and every recording: look it up with `series_colour`.
+# The first seven are Okabe and Ito's colour-blind-safe palette (brightened blue), then grey.
+PALETTE = (
+    (230, 159, 0),  # orange
+    (86, 180, 233),  # sky blue
+    (0, 158, 115),  # bluish green
+    (240, 228, 66),  # yellow
+    (70, 140, 230),  # blue
+    (213, 94, 0),  # vermillion
+    (204, 121, 167),  # reddish purple
+    (170, 170, 170),  # grey
+)
+AXIS_COLOUR = (200, 200, 200)
+GRID_COLOUR = (70, 70, 70)
+
+
+def series_colour(index: int) -> tuple[int, int, int]:
+    """The ``index``-th colour of :data:`PALETTE` (wrapping round), for the ``index``-th series."""
+    if not isinstance(index, int) or index < 0:
+        raise ValueError(f"series index must be an int >= 0, got {index!r}")
+    return PALETTE[index % len(PALETTE)]
+
+
+def nice_ticks(lo: float, hi: float, n: int = 6) -> np.ndarray:
+    """About ``n`` round tick values (steps of 1, 2 or 5 times a power of ten) within [lo, hi].
+
+    >>> nice_ticks(0.0, 3.0).tolist()
+    [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    >>> nice_ticks(-0.031, 0.0).tolist()
+    [-0.03, -0.02, -0.01, 0.0]
+    """
+    if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+        raise ValueError(f"tick range must be finite with hi > lo, got [{lo!r}, {hi!r}]")
+    raw = (hi - lo) / max(n, 1)
+    power = 10.0 ** math.floor(math.log10(raw))
+    step = next(m * power for m in (1, 2, 5, 10) if m * power >= raw)
+    first = math.ceil(lo / step - 1e-9)
+    last = math.floor(hi / step + 1e-9)
+    return np.round(np.arange(first, last + 1) * step, 12) + 0.0  # + 0.0: no -0 tick
+
+
+def _tick_text(value: float) -> str:
+    return f"{value:.6g}"
+
+
+class Plot:
+    """A static line plot drawn in a 2D view, with titled axes, ticks and a legend beside the data.
+
+    Rerun 0.41's time-series views plot against the viewer's one active timeline (so a panel on
+    another timeline shows nothing) and give axes no titles; a ``Plot`` is always visible, on any
+    timeline, and reads like a figure. Data ``(x, y)`` is drawn at ``(X, Y) = (sx (x - x0),
+    -sy (y - y0))`` (the 2D view's y axis points down) in a ``width x height`` box; the legend
+    stands to the right of the box, never over the data.
+
+    >>> p = Plot("p", x_range=(0, 3), y_range=(-0.03, 0), x_label="d (m)", y_label="psi")
+    >>> p.to_view([0.6], [-0.03]).tolist()
+    [[0.8, 0.0]]
+    >>> p.from_view(p.to_view([0.6], [-0.03])).round(12).tolist()
+    [[0.6, -0.03]]
+    """
+
+    def __init__(
+        self,
+        path: str,
+        *,
+        x_range: tuple[float, float],
+        y_range: tuple[float, float],
+        x_label: str,
+        y_label: str,
+        width: float = 4.0,
+        height: float = 2.5,
+        legend_width: float = 1.6,
+        x_ticks: np.ndarray | None = None,
+        y_ticks: np.ndarray | None = None,
+    ) -> None:
+        (x0, x1), (y0, y1) = map(float, x_range), map(float, y_range)
+        for name, lo, hi in (("x_range", x0, x1), ("y_range", y0, y1)):
+            if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
+                raise ValueError(f"{name} must be finite with hi > lo, got ({lo!r}, {hi!r})")
+        self.path = path.strip("/")
+        self.x_range, self.y_range = (x0, x1), (y0, y1)
+        self.x_label, self.y_label = x_label, y_label
+        self.width, self.height, self.legend_width = float(width), float(height), legend_width
+        self.x_ticks = nice_ticks(x0, x1) if x_ticks is None else np.asarray(x_ticks, float)
+        self.y_ticks = nice_ticks(y0, y1) if y_ticks is None else np.asarray(y_ticks, float)
+        self._legend: list[tuple[str, tuple[int, ...]]] = []
+
+    def to_view(self, x: object, y: object) -> np.ndarray:
+        """Data coordinates -> view coordinates, ``[n, 2]``."""
+        x = np.asarray(x, np.float64)
+        y = np.asarray(y, np.float64)
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        sx = self.width / (x1 - x0)
+        sy = self.height / (y1 - y0)
+        return np.stack([sx * (x - x0), -sy * (y - y0)], axis=-1)
+
+    def from_view(self, xy: object) -> np.ndarray:
+        """View coordinates ``[n, 2]`` -> data coordinates (the inverse of :meth:`to_view`)."""
+        xy = np.asarray(xy, np.float64)
+        (x0, x1), (y0, y1) = self.x_range, self.y_range
+        x = xy[..., 0] * (x1 - x0) / self.width + x0
+        y = -xy[..., 1] * (y1 - y0) / self.height + y0
+        return np.stack([x, y], axis=-1)
+
+    def bounds(self) -> rrb.VisualBounds2D:
+        """The view's visual bounds: the box, its tick labels and titles, and the legend."""
+        return rrb.VisualBounds2D(
+            x_range=[-0.55, self.width + self.legend_width],
+            y_range=[-self.height - 0.45, 0.55],
+        )
+
+    def log_axes(self, rec: rr.RecordingStream) -> None:
+        """The frame, grid lines, tick labels and the two axis titles (static)."""
+        w, h = self.width, self.height
+        xt = self.to_view(self.x_ticks, np.full(len(self.x_ticks), self.y_range[0]))[:, 0]
+        yt = self.to_view(np.full(len(self.y_ticks), self.x_range[0]), self.y_ticks)[:, 1]
+        grid = [[[x, 0.0], [x, -h]] for x in xt] + [[[0.0, y], [w, y]] for y in yt]
+        rec.log(
+            f"{self.path}/axes/grid",
+            rr.LineStrips2D(grid, colors=GRID_COLOUR, radii=rr.Radius.ui_points(0.5)),
+            static=True,
+        )
+        frame = [[0.0, -h], [0.0, 0.0], [w, 0.0]]
+        rec.log(
+            f"{self.path}/axes/frame",
+            rr.LineStrips2D([frame], colors=AXIS_COLOUR, radii=rr.Radius.ui_points(1.0)),
+            static=True,
+        )
+        # a label is drawn centred under its point: x ticks just under the axis, y ticks left of it
+        rec.log(
+            f"{self.path}/axes/x_ticks",
+            rr.Points2D(
+                np.stack([xt, np.full(len(xt), 0.02)], 1),
+                radii=0.0,
+                colors=AXIS_COLOUR,
+                labels=[_tick_text(v) for v in self.x_ticks],
+                show_labels=True,
+            ),
+            static=True,
+        )
+        rec.log(
+            f"{self.path}/axes/y_ticks",
+            rr.Points2D(
+                np.stack([np.full(len(yt), -0.25), yt - 0.06], 1),
+                radii=0.0,
+                colors=AXIS_COLOUR,
+                labels=[_tick_text(v) for v in self.y_ticks],
+                show_labels=True,
+            ),
+            static=True,
+        )
+        rec.log(
+            f"{self.path}/axes/titles",
+            rr.Points2D(
+                [[w / 2, 0.25], [0.0, -h - 0.3]],
+                radii=0.0,
+                colors=AXIS_COLOUR,
+                labels=[self.x_label, self.y_label],
+                show_labels=True,
+            ),
+            static=True,
+        )
+
+    def log_line(
+        self,
+        rec: rr.RecordingStream,
+        name: str,
+        x: object,
+        y: object,
+        colour: tuple[int, ...],
+        label: str,
+        *,
+        width: float = 1.5,
+    ) -> None:
+        """One series as a static line strip under ``<path>/series/<name>``, and its legend entry.
+
+        NaN points are dropped (a training curve before the first finished episode)."""
+        xy = self.to_view(x, y)
+        xy = xy[np.isfinite(xy).all(axis=1)]
+        rec.log(
+            f"{self.path}/series/{name}",
+            rr.LineStrips2D([xy], colors=colour, radii=rr.Radius.ui_points(width)),
+            static=True,
+        )
+        self._legend.append((label, tuple(colour)))
+
+    def log_legend(self, rec: rr.RecordingStream) -> None:
+        """The legend: one coloured dot and label per series, stacked right of the box (static)."""
+        if not self._legend:
+            return
+        x = self.width + self.legend_width / 2
+        y = -self.height + 0.1 + 0.32 * np.arange(len(self._legend))
+        rec.log(
+            f"{self.path}/legend",
+            rr.Points2D(
+                np.stack([np.full(len(y), x), y], 1),
+                radii=rr.Radius.ui_points(4.0),
+                colors=[c for _, c in self._legend],
+                labels=[label for label, _ in self._legend],
+                show_labels=True,
+            ),
+            static=True,
+        )
+
+
+def log_description(rec: rr.RecordingStream, markdown: str, path: str = "description") -> None:
+    """The recording's text panel (static markdown): which report figure it is, what it shows."""
+    rec.log(path, rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+def figure_blueprint(
+    main: rrb.Container | rrb.View,
+    *,
+    timeline: str | None = None,
+    description: str = "/description",
+    text_share: float = 1.0,
+    main_share: float = 3.0,
+) -> rrb.Blueprint:
+    """The blueprint every recording uses: the figure's views beside its description panel,
+    the blueprint and selection panels collapsed, the time panel on ``timeline`` (collapsed)."""
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            main,
+            rrb.TextDocumentView(origin=description, name="about this figure"),
+            column_shares=[main_share, text_share],
+        ),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=timeline),
+    )
+
+
+# --------------------------------------------------------------------------------------------------
 # Figure 5.2
 
 
@@ -95,82 +334,103 @@ def energy_curve_recording(
     if not (math.isfinite(d_max) and d_max > 0):
         raise ValueError(f"d_max must be positive and finite, got {d_max!r}")
     mm = np.arange(0, int(round(d_max * 1000)) + 1)
-    d = torch.from_numpy(mm / 1000.0)
-    psi = position_alignment(d, k).numpy()
+    d = mm / 1000.0
+    psi = position_alignment(torch.from_numpy(d), k).numpy()
     inner = mm <= int(round(2 * k.d_r * 1000))  # where the mirror 2 d_r - d is a distance >= 0
-    mirror = position_alignment(2 * k.d_r - d[inner], k).numpy()
+    mirror = position_alignment(torch.from_numpy(2 * k.d_r - d[inner]), k).numpy()
+    lo, hi = float(min(psi.min(), mirror.min())), float(max(psi.max(), mirror.max()))
+    pad = 0.06 * (hi - lo)
+    plot = energy_curve_plot(k, d_max, (lo - pad, hi + pad))
 
-    blueprint = rrb.Blueprint(
-        rrb.Horizontal(
-            rrb.TimeSeriesView(
-                origin="/figure_5_2",
-                name="Figure 5.2: psi_d against d_ij (mm)",
-                axis_x=rrb.TimeAxis(
-                    view_range=rrb.TimeRange(
-                        start=rrb.TimeRangeBoundary.absolute(seq=0),
-                        end=rrb.TimeRangeBoundary.absolute(seq=int(mm[-1])),
-                    )
-                ),
-            ),
-            rrb.TextDocumentView(origin="/notes", name="parameters"),
-            column_shares=[3, 1],
+    blueprint = figure_blueprint(
+        rrb.Spatial2DView(
+            origin="/figure_5_2", name="Figure 5.2: psi_d against d_ij", visual_bounds=plot.bounds()
         ),
-        rrb.TimePanel(state="collapsed"),
+        main_share=2.6,
     )
     rec = start_recording("gibbs_marl_figure_5_2", path, blueprint)
-    styles = {
-        "psi_d": ((30, 90, 200), f"psi_d (d_r={k.d_r}, c_p1={k.c_p1}, c_p2={k.c_p2})"),
-        "minimum": ((150, 150, 150), "-c_p1 (Prop 5.1)"),
-        "mirror": ((230, 120, 30), "psi_d(2 d_r - d): mirror about d_r"),
-    }
-    for name, (colour, label) in styles.items():
-        rec.log(f"figure_5_2/{name}", rr.SeriesLines(colors=colour, names=label), static=True)
-    rec.send_columns(
-        "figure_5_2/psi_d",
-        indexes=[rr.TimeColumn("distance_mm", sequence=mm)],
-        columns=rr.Scalars.columns(scalars=psi),
+    plot.log_axes(rec)
+    plot.log_line(rec, "psi_d", d, psi, series_colour(0), "psi_d(d_ij)")
+    plot.log_line(
+        rec, "mirror", d[inner], mirror, series_colour(1), "psi_d(2 d_r - d_ij), mirrored"
     )
-    rec.send_columns(
-        "figure_5_2/minimum",
-        indexes=[rr.TimeColumn("distance_mm", sequence=mm[[0, -1]])],
-        columns=rr.Scalars.columns(scalars=np.full(2, -k.c_p1)),
-    )
-    rec.send_columns(
-        "figure_5_2/mirror",
-        indexes=[rr.TimeColumn("distance_mm", sequence=mm[inner])],
-        columns=rr.Scalars.columns(scalars=mirror),
-    )
-    at_zero = float(psi[0])
+    plot.log_line(rec, "minimum", d[[0, -1]], [-k.c_p1] * 2, PALETTE[-1], "-c_p1", width=0.75)
+    plot.log_legend(rec)
+    # d_r: a dashed marker up the plot, and the minimum itself labelled beside the curve
+    top = plot.y_range[1]
     rec.log(
-        "notes",
-        rr.TextDocument(
-            "\n".join(
-                [
-                    "# Figure 5.2: position alignment energy",
-                    "",
-                    "psi_d = c_p1 [1 - exp(-c_p2 (d_ij - d_r))]^2 - c_p1",
-                    "",
-                    f"d_r = {k.d_r}, c_p1 = {k.c_p1}, c_p2 = {k.c_p2}",
-                    "",
-                    f"minimum -c_p1 = {-k.c_p1} at d_ij = d_r (Proposition 5.1, parts 1-2);",
-                    "for 0 < eps < d_r, psi_d(d_r - eps) > psi_d(d_r + eps) (part 3): the curve",
-                    "lies above its mirror left of d_r.",
-                    "",
-                    f"psi_d(0) = {at_zero:.5f}; psi_d -> 0 as d -> infinity. "
-                    + (
-                        "Since c_p2 d_r < ln 2, the inner wall is lower than the outer plateau."
-                        if at_zero < 0
-                        else "Since c_p2 d_r >= ln 2, the inner wall tops the outer plateau."
-                    ),
-                ]
-            ),
-            media_type=rr.MediaType.MARKDOWN,
+        "figure_5_2/d_r",
+        rr.LineStrips2D(
+            [plot.to_view([k.d_r, k.d_r], [lo, top])],
+            colors=PALETTE[-1],
+            radii=rr.Radius.ui_points(0.75),
         ),
         static=True,
+    )
+    rec.log(
+        "figure_5_2/minimum_point",
+        rr.Points2D(
+            plot.to_view([k.d_r], [-k.c_p1]),
+            radii=rr.Radius.ui_points(4.0),
+            colors=series_colour(0),
+        ),
+        static=True,
+    )
+    rec.log(
+        "figure_5_2/d_r_label",
+        rr.Points2D(
+            plot.to_view([k.d_r], [top]) - [0.0, 0.12],
+            radii=0.0,
+            colors=AXIS_COLOUR,
+            labels=[f"d_r = {k.d_r:g} m: minimum -c_p1 = {-k.c_p1:g}"],
+            show_labels=True,
+        ),
+        static=True,
+    )
+    at_zero = float(psi[0])
+    log_description(
+        rec,
+        "\n".join(
+            [
+                "# Figure 5.2: the position alignment energy",
+                "",
+                "The report's Figure 5.2 (Section 5.2.1): the Morse-like energy of a pair of robots "
+                "against their distance,",
+                "",
+                "psi_d = c_p1 [1 - exp(-c_p2 (d_ij - d_r))]^2 - c_p1,",
+                "",
+                f"with the figure's d_r = {k.d_r:g} m, c_p1 = {k.c_p1:g}, c_p2 = {k.c_p2:g}.",
+                "",
+                f"- **Minimum** -c_p1 = {-k.c_p1:g} at d_ij = d_r (Proposition 5.1, parts 1-2).",
+                "- **Asymmetry** (part 3): for 0 < eps < d_r, psi_d(d_r - eps) > psi_d(d_r + eps): "
+                "left of d_r the curve lies above its mirror image about d_r (second series).",
+                f"- psi_d(0) = {at_zero:.5f}; psi_d -> 0 as d_ij -> infinity. "
+                + (
+                    "Since c_p2 d_r < ln 2, the wall at contact is *lower* than the far plateau: "
+                    "this energy alone does not keep robots apart (psi_v does)."
+                    if at_zero < 0
+                    else "Since c_p2 d_r >= ln 2, the wall at contact tops the far plateau."
+                ),
+                "",
+                "x: distance d_ij between two robots in metres; y: psi_d (dimensionless energy).",
+            ]
+        ),
     )
     rec.flush()
     rec.disconnect()
     return Path(path)
+
+
+def energy_curve_plot(k: GibbsCoefficients, d_max: float, y_range: tuple[float, float]) -> Plot:
+    """The axes of Figure 5.2 (the recording's entity ``/figure_5_2``): d_ij in metres, psi_d."""
+    return Plot(
+        "figure_5_2",
+        x_range=(0.0, d_max),
+        y_range=y_range,
+        x_label="distance between two robots d_ij (m)",
+        y_label="psi_d (energy)",
+        legend_width=1.9,
+    )
 
 
 # --------------------------------------------------------------------------------------------------

@@ -19,4 +19,5 @@ def test_chapter5_checks_and_errata(tmp_path, capsys):
         "Ê_p with a 7th, isolated robot = -c_p1 |V| (the proposition)",
     ]
     assert book.agree == 12
-    assert sum(rows for path, rows in recording_rows(out).items() if "figure_5_2" in path) > 1000
+    rows = recording_rows(out)
+    assert rows["/figure_5_2/series/psi_d"] == 1 and rows["/description"] == 1

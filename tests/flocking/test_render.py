@@ -4,12 +4,20 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import torch
 from rerun.chunk import RrdReader
 
 from book.common import recording_rows
 from flocking.config import FlockingConfig
-from flocking.energies import GibbsCoefficients
-from flocking.render import EpisodeRecorder, energy_curve_recording, record_rollout
+from flocking.energies import GibbsCoefficients, position_alignment
+from flocking.render import (
+    EpisodeRecorder,
+    Plot,
+    energy_curve_recording,
+    nice_ticks,
+    record_rollout,
+    series_colour,
+)
 
 
 def column(path, entity: str, component: str) -> list:
@@ -23,29 +31,87 @@ def column(path, entity: str, component: str) -> list:
     return values
 
 
+def strip(path, entity: str) -> np.ndarray:
+    """The one line strip of a static plot series, in view coordinates ``[n, 2]``."""
+    (strips,) = column(path, entity, "LineStrips2D:strips")  # one row of one strip
+    (first,) = strips
+    return np.array(first, dtype=np.float64)
+
+
 def test_figure_5_2_curve(tmp_path):
     path = energy_curve_recording(tmp_path / "fig52.rrd")
     rows = recording_rows(path)
-    # 0..3000 mm every millimetre, the mirror on 0..1200 mm, the floor's two ends; +1 static style
-    assert rows["/figure_5_2/psi_d"] == 3001 + 1
-    assert rows["/figure_5_2/mirror"] == 1201 + 1
-    assert rows["/figure_5_2/minimum"] == 2 + 1
-    assert rows["/notes"] == 1
-    psi = np.array([v[0] for v in column(path, "/figure_5_2/psi_d", "Scalars:scalars")])
-    assert psi.shape == (3001,)
-    assert psi.argmin() == 600 and psi.min() == pytest.approx(-0.03)  # d_r = 0.6 m, -c_p1
-    assert psi[0] == pytest.approx(0.03 * ((np.exp(0.6) - 1) ** 2 - 1))
-    mirror = np.array([v[0] for v in column(path, "/figure_5_2/mirror", "Scalars:scalars")])
-    assert (psi[:600] > mirror[:600]).all()  # Prop 5.1's asymmetry, as drawn
+    # every series, axis part and label is one static row; the description panel too
+    for name in ("psi_d", "mirror", "minimum"):
+        assert rows[f"/figure_5_2/series/{name}"] == 1
+    for part in ("frame", "grid", "x_ticks", "y_ticks", "titles"):
+        assert rows[f"/figure_5_2/axes/{part}"] == 1
+    assert rows["/figure_5_2/legend"] == 1 and rows["/description"] == 1
+    psi = strip(path, "/figure_5_2/series/psi_d")
+    mirror = strip(path, "/figure_5_2/series/mirror")
+    floor = strip(path, "/figure_5_2/series/minimum")
+    assert psi.shape == (3001, 2) and mirror.shape == (1201, 2)  # every millimetre to 3 m, 1.2 m
+    d = psi[:, 0] / psi[-1, 0] * 3.0  # x is linear in metres from 0
+    assert psi[0, 0] == 0.0 and d[600] == pytest.approx(0.6)
+    # the view's y grows downwards: the lowest energy is the largest y, at d_r, on the floor
+    assert psi[:, 1].argmax() == 600 and psi[600, 1] == pytest.approx(floor[0, 1], abs=1e-5)
+    # y is linear in psi_d: the drawn shape has the true ratios of psi_d + c_p1
+    k = GibbsCoefficients(d_r=0.6, c_p1=0.03, c_p2=1.0)
+    true = position_alignment(torch.tensor([0.0, 3.0], dtype=torch.float64), k).numpy() + 0.03
+    drawn = floor[0, 1] - psi[[0, -1], 1]
+    assert drawn[0] / drawn[1] == pytest.approx(true[0] / true[1], rel=1e-4)
+    assert (psi[:600, 1] < mirror[:600, 1]).all()  # Prop 5.1's asymmetry: psi above its mirror
 
 
 def test_figure_5_2_other_parameters_and_errors(tmp_path):
     k = GibbsCoefficients(d_r=0.2, c_p1=1.0, c_p2=5.0)
     path = energy_curve_recording(tmp_path / "k.rrd", k, d_max=1.0)
-    psi = np.array([v[0] for v in column(path, "/figure_5_2/psi_d", "Scalars:scalars")])
-    assert psi.shape == (1001,) and psi.argmin() == 200
+    psi = strip(path, "/figure_5_2/series/psi_d")
+    assert psi.shape == (1001, 2) and psi[:, 1].argmax() == 200
     with pytest.raises(ValueError, match="d_max"):
         energy_curve_recording(tmp_path / "bad.rrd", d_max=-1.0)
+
+
+def test_plot_maps_data_into_its_box_and_back():
+    p = Plot("p", x_range=(-1.0, 3.0), y_range=(10.0, 20.0), x_label="x", y_label="y")
+    corners = p.to_view([-1.0, 3.0], [10.0, 20.0])
+    assert corners.tolist() == [[0.0, 0.0], [p.width, -p.height]]  # y up the page = view y down
+    xy = np.random.default_rng(0).uniform(-5, 25, (20, 2))
+    assert p.from_view(p.to_view(xy[:, 0], xy[:, 1])) == pytest.approx(xy)
+    with pytest.raises(ValueError, match="y_range"):
+        Plot("p", x_range=(0, 1), y_range=(1, 1), x_label="x", y_label="y")
+    with pytest.raises(ValueError, match="x_range"):
+        Plot("p", x_range=(0, float("nan")), y_range=(0, 1), x_label="x", y_label="y")
+
+
+def test_plot_drops_nan_points_and_keeps_a_legend_entry_per_series(tmp_path):
+    import rerun as rr
+
+    rec = rr.RecordingStream("t_plot", recording_id="t_plot")
+    rec.save(str(tmp_path / "p.rrd"))
+    p = Plot("p", x_range=(0, 4), y_range=(0, 1), x_label="x", y_label="y")
+    p.log_axes(rec)
+    p.log_line(rec, "a", [0, 1, 2, 3], [np.nan, 0.5, 0.6, np.nan], series_colour(0), "a")
+    p.log_line(rec, "b", [0, 4], [0, 1], series_colour(1), "b")
+    p.log_legend(rec)
+    rec.flush()
+    rec.disconnect()
+    path = tmp_path / "p.rrd"
+    assert p.from_view(strip(path, "/p/series/a")) == pytest.approx(np.array([[1, 0.5], [2, 0.6]]))
+    assert column(path, "/p/legend", "Points2D:labels") == [["a", "b"]]
+    ticks = column(path, "/p/axes/x_ticks", "Points2D:labels")
+    assert ticks == [[str(v) for v in (0, 1, 2, 3, 4)]]
+
+
+def test_ticks_and_series_colours():
+    assert nice_ticks(0, 1).tolist() == [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]
+    assert nice_ticks(-4.3, 17).tolist() == [0.0, 5.0, 10.0, 15.0]
+    assert nice_ticks(123, 124, n=2).tolist() == [123.0, 123.5, 124.0]
+    with pytest.raises(ValueError, match="tick range"):
+        nice_ticks(1, 1)
+    assert series_colour(0) != series_colour(1) and series_colour(8) == series_colour(0)
+    with pytest.raises(ValueError, match="series index"):
+        series_colour(-1)
 
 
 def test_episode_recording(tmp_path):
