@@ -95,7 +95,9 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
+from gibbs_marl.raster import HumanStream, cell_image, fill_discs
 from rl._checks import check_count, check_seed
+from rl.envs.gridworld import AGENT, FLOOR, LINE, cell_pixels
 
 __all__ = ["BoxPushingEnv", "CELL_VALUES", "DIRECTIONS"]
 
@@ -104,6 +106,13 @@ CELL_VALUES = ["B", "BB", "nothing", "robot", "wall"]
 _B, _BB, _NOTHING, _ROBOT, _WALL = range(5)
 _MOVES = np.array([[0, -1], [0, 1], [-1, 0], [1, 0]], dtype=np.int64)  # (dx, dy)
 _AGENTS = ["robot_1", "robot_2"]
+# Frame colours (RGB): the goal, the small box, the big box, robot_2 (robot_1 is the grids' AGENT).
+GOAL_CELL, SMALL_BOX, BIG_BOX, ROBOT_2 = (
+    (140, 230, 120),
+    (190, 140, 80),
+    (120, 75, 35),
+    (230, 120, 30),
+)
 
 
 class BoxPushingEnv(ParallelEnv):
@@ -122,10 +131,21 @@ class BoxPushingEnv(ParallelEnv):
         Default (size, ceil(size / 2)).
     seed : int, optional
         Seeds the first ``reset()`` that is called without a seed.
-    render_mode : None or "ansi"
+    render_mode : None, "ansi", "rgb_array" or "human"
+        "ansi": the grid as text (``render``'s docstring). "rgb_array": an ``H x W x 3`` ``uint8``
+        frame of ``k = rl.envs.gridworld.cell_pixels(size, size)`` pixels a cell (64 for 5 x 5),
+        cell (x, y) at rows ``(y - 1) k ..`` and columns ``(x - 1) k ..``: goal green, small box light
+        brown, both big-box cells dark brown, robot_1 a blue and robot_2 an orange disc of radius
+        0.35 k in their cells (side by side, smaller, when they share one). "human": the same frame
+        streamed to a Rerun viewer at every reset and step.
     """
 
-    metadata = {"render_modes": ["ansi"], "name": "box_pushing_v0", "is_parallelizable": True}
+    metadata = {
+        "render_modes": ["ansi", "rgb_array", "human"],
+        "name": "box_pushing_v0",
+        "is_parallelizable": True,
+        "render_fps": 4,
+    }
 
     def __init__(
         self,
@@ -139,8 +159,11 @@ class BoxPushingEnv(ParallelEnv):
     ) -> None:
         if reward not in ("global", "local"):
             raise ValueError(f"reward must be 'global' or 'local', got {reward!r}")
-        if render_mode not in (None, "ansi"):
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
         self.size = check_count(size, "size", minimum=3)
         self.horizon = check_count(horizon, "horizon")
         self.reward_kind = reward
@@ -166,6 +189,7 @@ class BoxPushingEnv(ParallelEnv):
         self.small: np.ndarray | None = None
         self.big: np.ndarray | None = None
         self.t = 0
+        self._human = HumanStream("gibbs_marl_box_pushing")
 
     # ---------------------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.MultiDiscrete:
@@ -244,6 +268,8 @@ class BoxPushingEnv(ParallelEnv):
         self.t = 0
         self.agents = list(_AGENTS)
         infos = {a: {} for a in self.agents}
+        if self.render_mode == "human":
+            self.render()
         return self._observe(), infos
 
     def step(self, actions: dict[str, Any]):
@@ -307,6 +333,8 @@ class BoxPushingEnv(ParallelEnv):
         }
         if done or trunc:
             self.agents = []
+        if self.render_mode == "human":
+            self.render()
         return obs, rewards, terminations, truncations, infos
 
     def _move(self, act: list[int]) -> np.ndarray:
@@ -364,9 +392,33 @@ class BoxPushingEnv(ParallelEnv):
                 stay[i] = True  # the small box now fills the cell it was moving into
         return np.where(np.array(stay)[:, None], robots, target)
 
-    def render(self) -> str | None:
-        """The grid as text: G goal, b small box, B big box, 1 / 2 robots, * both in one cell."""
+    def frame(self) -> np.ndarray:
+        """The board as an ``rgb_array`` frame (see ``render_mode`` in the class docstring)."""
+        n, k = self.size, cell_pixels(self.size, self.size)
+        colours = np.empty((n, n, 3), dtype=np.uint8)  # [row y - 1, column x - 1]
+        colours[:] = FLOOR
+        colours[self.goal[1] - 1, self.goal[0] - 1] = GOAL_CELL
+        if self.small is not None:
+            colours[self.small[1] - 1, self.small[0] - 1] = SMALL_BOX
+        for x, y in self._big_cells():
+            colours[y - 1, x - 1] = BIG_BOX
+        img = cell_image(colours, k, 1 if k >= 8 else 0, LINE)
+        centres = (self.robots - 0.5) * k  # (x, y) cells to pixel centres
+        radius = 0.35 * k
+        if np.array_equal(self.robots[0], self.robots[1]):  # one cell: side by side
+            centres = centres + np.array([[-0.22 * k, 0.0], [0.22 * k, 0.0]])
+            radius = 0.2 * k
+        return fill_discs(img, centres, radius, np.array([AGENT, ROBOT_2]))
+
+    def render(self) -> str | np.ndarray | None:
+        """The grid as text ("ansi": G goal, b small box, B big box, 1 / 2 robots, * both in one
+        cell), or a frame ("rgb_array"; "human" streams it to Rerun and returns None)."""
         if self.render_mode is None:
+            return None
+        if self.render_mode == "rgb_array":
+            return self.frame()
+        if self.render_mode == "human":
+            self._human.show(self.frame(), self.t)
             return None
         n = self.size
         grid = [["." for _ in range(n)] for _ in range(n)]
@@ -381,7 +433,7 @@ class BoxPushingEnv(ParallelEnv):
         return "\n".join(" ".join(row) for row in grid)
 
     def close(self) -> None:
-        pass
+        self._human.close()
 
 
 class BoxPushingBatch:

@@ -32,10 +32,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from gibbs_marl.raster import HumanStream, cell_image, fill_discs
 from rl._checks import check_count
 from rl.mdp import TabularMDP
 
-__all__ = ["GridWorld", "ACTION_NAMES"]
+__all__ = ["GridWorld", "ACTION_NAMES", "cell_pixels"]
 
 ACTION_NAMES = ["up", "down", "left", "right"]
 _DR = np.array([-1, 1, 0, 0])
@@ -43,6 +44,19 @@ _DC = np.array([0, 0, -1, 1])
 _VERTICAL = np.array([True, True, False, False])
 
 Cell = tuple[int, int]
+
+# Frame colours (RGB): floor, wall, pit (the report's tar), goal (its diamond), agent, grid lines.
+FLOOR, WALL, PIT, GOAL = (235, 235, 235), (60, 60, 60), (70, 45, 25), (240, 200, 40)
+AGENT, LINE = (40, 90, 200), (190, 190, 190)
+
+
+def cell_pixels(rows: int, cols: int) -> int:
+    """Side of a cell in ``rgb_array`` frames: ``max(4, min(64, 512 // max(rows, cols)))`` pixels.
+
+    Frames of small grids are about 512 pixels across (64-pixel cells at most); big grids keep
+    4-pixel cells, so a 300 x 300 grid draws 1200 x 1200.
+    """
+    return max(4, min(64, 512 // max(int(rows), int(cols))))
 
 
 def _cells(cells: Iterable[Cell] | None, rows: int, cols: int, name: str) -> np.ndarray:
@@ -74,6 +88,14 @@ class GridWorld(gym.Env):
     ``terminated`` on reaching a goal (or a pit with ``pits_terminal``); ``truncated`` after
     ``horizon`` steps (None: never).
 
+    ## Rendering
+    ``render_mode="ansi"``: the grid as text. ``"rgb_array"``: an ``H x W x 3`` ``uint8`` frame,
+    ``H = rows * k``, ``W = cols * k`` with ``k = cell_pixels(rows, cols)``: cell (r, c) covers rows
+    ``r*k .. r*k + k - 1`` and columns ``c*k .. c*k + k - 1``; floor light grey, walls dark grey, pits
+    brown (the report's tar), goals gold, one-pixel grid lines, the agent a blue disc of radius
+    0.35 k centred in its cell. ``"human"``: the same frame streamed to a Rerun viewer at every
+    reset and step (:class:`gibbs_marl.raster.HumanStream`).
+
     Examples
     --------
     >>> env = GridWorld(2, 2, goals=[(1, 1)], pits=[(0, 1)], pit_reward=-5.0, horizon=10)
@@ -82,7 +104,7 @@ class GridWorld(gym.Env):
     (0, 4, [(0.8, 2, 1.0, False), (0.2, 1, -5.0, False)])
     """
 
-    metadata = {"render_modes": ["ansi"], "render_fps": 4}
+    metadata = {"render_modes": ["ansi", "rgb_array", "human"], "render_fps": 4}
 
     def __init__(
         self,
@@ -133,8 +155,9 @@ class GridWorld(gym.Env):
             Discount rate of ``self.mdp`` (Definition 3.4).
         horizon : int or None
             Episode length: ``truncated`` after this many steps (None: never).
-        render_mode : None or "ansi"
-            ``render()`` returns the grid as text with "ansi".
+        render_mode : None, "ansi", "rgb_array" or "human"
+            What ``render()`` gives: text, an RGB frame, or frames streamed to a Rerun viewer
+            (see Rendering above).
         state_labels : sequence, optional
             Labels of the states in ``self.mdp`` (default (r, c)).
 
@@ -149,7 +172,10 @@ class GridWorld(gym.Env):
         if actions not in ("fixed", "adjacent"):
             raise ValueError(f"actions must be 'fixed' or 'adjacent', got {actions!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'ansi', got {render_mode!r}")
+            raise ValueError(
+                f"render_mode must be None or one of {self.metadata['render_modes']}, "
+                f"got {render_mode!r}"
+            )
         rows, cols = int(rows), int(cols)
         horizon = check_count(horizon, "horizon", 1, allow_none=True)
         S = rows * cols
@@ -226,6 +252,7 @@ class GridWorld(gym.Env):
         self.s = int(np.flatnonzero(start_mask)[0])
         self.t = 0
         self._needs_reset = True
+        self._human = HumanStream(f"gibbs_marl_{type(self).__name__}")
 
     # ------------------------------------------------------------------ FrozenLake-style table
     def transition_table(self, states: Iterable[int] | None = None) -> dict:
@@ -271,6 +298,8 @@ class GridWorld(gym.Env):
         self.s = int(self.np_random.choice(lam.size, p=lam))
         self.t = 0
         self._needs_reset = False
+        if self.render_mode == "human":
+            self.render()
         return self.s, self._info(1.0)
 
     def step(self, action):
@@ -289,9 +318,26 @@ class GridWorld(gym.Env):
         self.t += 1
         terminated = bool(self.mdp.terminal[self.s])
         truncated = bool(self.horizon is not None and self.t >= self.horizon and not terminated)
+        if self.render_mode == "human":
+            self.render()
         return self.s, reward, terminated, truncated, self._info(prob)
 
+    def frame(self) -> np.ndarray:
+        """The current state as an ``rgb_array`` frame (see Rendering in the class docstring)."""
+        k = cell_pixels(self.rows, self.cols)
+        colours = np.empty((self.rows * self.cols, 3), dtype=np.uint8)
+        colours[:] = FLOOR
+        colours[self.pit], colours[self.goal], colours[self.wall] = PIT, GOAL, WALL
+        img = cell_image(colours.reshape(self.rows, self.cols, 3), k, 1 if k >= 8 else 0, LINE)
+        r, c = divmod(self.s, self.cols)
+        return fill_discs(img, [[(c + 0.5) * k, (r + 0.5) * k]], 0.35 * k, AGENT)
+
     def render(self):
+        if self.render_mode == "rgb_array":
+            return self.frame()
+        if self.render_mode == "human":
+            self._human.show(self.frame(), self.t)
+            return None
         if self.render_mode != "ansi":
             return None
         chars = np.full(self.rows * self.cols, ".", dtype="<U1")
@@ -300,3 +346,6 @@ class GridWorld(gym.Env):
         chars[self.wall] = "#"
         chars[self.s] = "A"
         return "\n".join("".join(row) for row in chars.reshape(self.rows, self.cols)) + "\n"
+
+    def close(self) -> None:
+        self._human.close()

@@ -28,6 +28,10 @@ class TreasureHuntEnv(GridWorld):
     ## Rewards
     -5 on entering the pit, otherwise |s - (2,2)|_1 - |s' - (2,2)|_1.
 
+    ## Rendering
+    As :class:`GridWorld` (``"rgb_array"``: a 128 x 128 frame of 64-pixel cells; ``"human"``:
+    streamed to Rerun), except that ``"ansi"`` draws the report's letters.
+
     ``env.mdp`` equals :func:`rl.treasure_hunt` with the same arguments; ``env.unwrapped.P`` is the
     FrozenLake-style table.
 
@@ -65,8 +69,9 @@ class TreasureHuntEnv(GridWorld):
         self._legend = np.array(["H", "P", ".", "D"])
 
     def render(self):
+        """Text with "ansi" (H hunter, P pit, D diamond); frames as :class:`GridWorld` draws them."""
         if self.render_mode != "ansi":
-            return None
+            return super().render()
         chars = np.array([".", "P", ".", "D"], dtype="<U1")
         chars[self.s] = "H"
         return "\n".join("".join(row) for row in chars.reshape(2, 2)) + "\n"

@@ -217,7 +217,7 @@ def test_render_and_arguments():
     with pytest.raises(ValueError, match="reward"):
         BoxPushingEnv(reward="shared")
     with pytest.raises(ValueError, match="render_mode"):
-        BoxPushingEnv(render_mode="human")
+        BoxPushingEnv(render_mode="rgb")
     with pytest.raises(ValueError, match="left-most"):
         BoxPushingEnv(goal=(1, 3))
     env = BoxPushingEnv()

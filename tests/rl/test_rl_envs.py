@@ -195,7 +195,7 @@ def test_gridworld_perpendicular_slip_like_frozenlake():
         (dict(rows=2, cols=2, goals=[(5, 5)]), "outside"),
         (dict(rows=2, cols=2, goals=[(1, 1)], walls=[(1, 1)]), "overlap"),
         (dict(rows=2, cols=2, actions="diagonal"), "actions must be"),
-        (dict(rows=2, cols=2, render_mode="human"), "render_mode"),
+        (dict(rows=2, cols=2, render_mode="video"), "render_mode"),
         (dict(rows=2, cols=2, goals=[]), "at least one goal"),
     ],
 )
