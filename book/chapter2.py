@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import pgm
-from book.common import Checks, runs_dir
+from book.common import Checks, cli_args, runs_dir
 from flocking.render import start_recording
 from pgm.examples import FIGURE_2_2, FIGURE_2_3
 from pgm.inference.gibbs_sampling import checkerboard_sweep
@@ -310,7 +310,7 @@ def main(argv: list[str] | None = None) -> Checks:
     )
     parser.add_argument("--sweeps", type=int, default=400, help="Gibbs sweeps per model")
     parser.add_argument("--seed", type=int, default=0)
-    args = parser.parse_args(argv)
+    args = parser.parse_args(cli_args(argv))
     book = Checks("Chapter 2")
     example_2_1(book)
     example_2_2(book)

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from book.common import Checks, runs_dir
+from book.common import Checks, cli_args, runs_dir
 from flocking.render import start_recording
 from rl.dec_pomdp import (
     brute_force_optimum,
@@ -531,7 +531,7 @@ def main(argv: list[str] | None = None) -> Checks:
     )
     parser.add_argument("--seeds", type=int, default=2, help="training seeds per setting")
     parser.add_argument("--tiger-horizon", type=int, default=4)
-    args = parser.parse_args(argv)
+    args = parser.parse_args(cli_args(argv))
     book = Checks("Chapter 4")
     belief = belief_section(book)
     tiger = tiger_section(book, args.tiger_horizon)

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import torch
 
-from book.common import Checks, runs_dir
+from book.common import Checks, cli_args, runs_dir
 from flocking.config import FlockingConfig
 from flocking.energies import (
     GibbsCoefficients,
@@ -165,7 +165,7 @@ def proposition_5_2(book: Checks) -> None:
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="Figure 5.2 recording path")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(cli_args(argv))
     book = Checks("Chapter 5")
     simple_scheme(book)
     proposition_5_1(book)

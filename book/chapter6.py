@@ -19,7 +19,7 @@ import argparse
 
 import torch
 
-from book.common import Checks, runs_dir
+from book.common import Checks, cli_args, runs_dir
 from flocking.config import REPORT_CONFIGURATIONS
 from flocking.evaluation import EVALUATION_SEED, REPORT_TABLES, evaluate_controllers, format_table
 from flocking.metrics import flocking_order, success_rate
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> Checks:
     parser.add_argument("--steps", type=int, default=None, help="steps per episode (default T)")
     parser.add_argument("--seed", type=int, default=EVALUATION_SEED)
     parser.add_argument("--all-seeds", action="store_true", help="every shipped training seed")
-    args = parser.parse_args(argv)
+    args = parser.parse_args(cli_args(argv))
     book = Checks("Chapter 6")
     definitions(book)
     table_6_2_reading(book)
