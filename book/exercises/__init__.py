@@ -109,6 +109,33 @@ EXERCISES: dict[str, Exercise] = _register(
         "Algorithm 2's w-update for a tabular baseline V(s, w); run under a fixed policy it "
         "learns v_pi of Bellman's equation.",
     ),
+    Exercise(
+        "4.1",
+        "The Bayes filter by hand",
+        4,
+        "ex4_1_bayes_filter",
+        "ch4:bayes_filter",
+        "b_t(s) = eta Z(o_t|s) sum_s' T(s|a, s') b_{t-1}(s') (Def. 4.2) for the noisy treasure "
+        "hunter and random POMDPs.",
+    ),
+    Exercise(
+        "4.2",
+        "A Dec-Tiger policy of your own",
+        4,
+        "ex4_2_dec_tiger",
+        "ch4:dec_tiger",
+        "Write each agent's rule from its own observation history; reach the optimum of "
+        "horizon 3, found by MAA* (Def. 4.3).",
+    ),
+    Exercise(
+        "4.3",
+        "What a box-pushing robot sees",
+        4,
+        "ex4_3_box_observations",
+        "ch4:box_observations",
+        "Example 4.1's observation o_i = (o_up, o_down, o_left, o_right) from the global state, "
+        "checked against the environment step by step.",
+    ),
 )
 
 

@@ -108,6 +108,52 @@ def test_3_3_vectorised_update_misses_repeated_visits():
     assert "hint: Algorithm 2 updates w after every step t" in msg
 
 
+# ---------------------------------------------------------------- planted wrong answers, Ch 4
+
+
+def test_4_1_prediction_along_the_wrong_axis():
+    msg = _planted("4.1", predict=lambda T, belief, action: T[:, action, :] @ belief)
+    assert msg.startswith("predict(...) for the noisy treasure hunter, step 1 (a = ")
+    assert ": expected " in msg and "hint: the prediction is sum_s' T(s | a, s') b(s')" in msg
+
+
+def test_4_1_correction_without_normalising():
+    msg = _planted("4.1", correct=lambda Z, predicted, observation: Z[:, observation] * predicted)
+    assert msg.startswith("correct(...) for the noisy treasure hunter, step 1")
+    assert "divide by the sum (eta)" in msg
+
+
+def test_4_2_always_listening_falls_short_of_maa_star():
+    msg = _planted("4.2", tiger_rule=lambda agent, heard: "listen")
+    best, _ = rl.maa_star(rl.dec_tiger(), 3)
+    assert msg.startswith(
+        "the expected return of your joint policy over 3 steps (rl.evaluate_joint_policy): "
+        f"expected {best:.6g}, got -6 (the optimum found by rl.maa_star"
+    )
+
+
+def test_4_2_an_action_that_is_not_one_names_it():
+    msg = _planted("4.2", tiger_rule=lambda agent, heard: "open")
+    assert (
+        msg
+        == "tiger_rule(0, ()) should be one of ['listen', 'open-left', 'open-right']; got 'open'"
+    )
+
+
+def test_4_3_up_and_down_swapped():
+    ref = load(EXERCISES["4.3"], solution=True)
+
+    def observe(state, size):
+        return ref.observe(state, size)[:, [1, 0, 2, 3]]
+
+    msg = _planted("4.3", observe=observe)
+    assert msg.startswith("observe(state=[")
+    assert (
+        "for robot_1, looking up: expected " in msg or "for robot_2, looking up: expected " in msg
+    )
+    assert "hint: x is the column and y the row" in msg
+
+
 # ---------------------------------------------------------------- errors in student code
 
 
