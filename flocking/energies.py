@@ -62,8 +62,6 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
-from flocking.geometry import relative
-
 __all__ = [
     "EnergyInputs",
     "GibbsCoefficients",
@@ -310,10 +308,8 @@ def pairwise_energy(
     """
     _check_vectors("positions", positions)
     _check_vectors("velocities", velocities, positions)
-    p_ji = relative(positions)  # [e, i, j] = p_j - p_i
-    v_ji = relative(velocities)
-    distances = torch.sqrt(_safe_sq_norm(p_ji))
-    psi = position_alignment(distances, coefficients) + velocity_alignment(p_ji, v_ji, coefficients)
+    psi_d, psi_v = _pairwise_terms(positions, velocities, coefficients)
+    psi = psi_d + psi_v
     eye = torch.eye(positions.shape[1], dtype=torch.bool, device=positions.device)
     return psi.masked_fill(eye, 0.0)
 
@@ -412,8 +408,11 @@ def obstacle_avoidance(lidar: Tensor, coefficients: GibbsCoefficients) -> Tensor
     """
     if not isinstance(lidar, Tensor) or lidar.dim() < 1 or lidar.shape[-1] == 0:
         raise ValueError("lidar must be a tensor [..., n_rays] with at least one ray")
-    k = coefficients
-    d_oi = lidar.amin(-1)
+    return _obstacle_well(lidar.amin(-1), coefficients)
+
+
+def _obstacle_well(d_oi: Tensor, k: GibbsCoefficients) -> Tensor:
+    """psi_o of the nearest obstacle's distance d_oi (see `obstacle_avoidance`)."""
     well = torch.expm1(-k.c_o2 * (d_oi - k.d_or).clamp_max(0.0))
     return k.c_o1 * well * well
 
@@ -437,6 +436,15 @@ def nearest_obstacle(
     >>> offsets.round(decimals=6), visible
     (tensor([[[0.0000, 0.1000]]]), tensor([[True]]))
     """
+    angles = _ray_angles(lidar, lidar_range, ray_angles, ray_start)
+    _, offsets, visible = _nearest(lidar, lidar_range, angles, ray_start)
+    return offsets, visible
+
+
+def _ray_angles(
+    lidar: Tensor, lidar_range: float, ray_angles: Tensor | None, ray_start: float
+) -> Tensor:
+    """`nearest_obstacle`'s checks; the ray angles as a tensor like ``lidar``."""
     if not isinstance(lidar, Tensor) or lidar.dim() != 3 or lidar.shape[-1] == 0:
         raise ValueError("lidar must be a tensor [n_envs, n_agents, n_rays] with at least one ray")
     if not lidar_range > 0:
@@ -445,20 +453,22 @@ def nearest_obstacle(
         raise ValueError(f"ray_start must be non-negative, got {ray_start!r}")
     n_rays = lidar.shape[-1]
     if ray_angles is None:
-        ray_angles = torch.arange(n_rays, dtype=lidar.dtype, device=lidar.device) * (
-            2 * math.pi / n_rays
-        )
-    else:
-        ray_angles = torch.as_tensor(ray_angles, dtype=lidar.dtype, device=lidar.device)
-        if ray_angles.shape != (n_rays,):
-            raise ValueError(
-                f"ray_angles must have shape ({n_rays},), got {tuple(ray_angles.shape)}"
-            )
+        return torch.arange(n_rays, dtype=lidar.dtype, device=lidar.device) * (2 * math.pi / n_rays)
+    ray_angles = torch.as_tensor(ray_angles, dtype=lidar.dtype, device=lidar.device)
+    if ray_angles.shape != (n_rays,):
+        raise ValueError(f"ray_angles must have shape ({n_rays},), got {tuple(ray_angles.shape)}")
+    return ray_angles
+
+
+def _nearest(
+    lidar: Tensor, lidar_range: float, ray_angles: Tensor, ray_start: float
+) -> tuple[Tensor, Tensor, Tensor]:
+    """`nearest_obstacle` on checked arguments, with the shortest reading d_oi first."""
     distance, ray = lidar.min(-1)
     angle = ray_angles[ray]
     reach = (distance + ray_start).unsqueeze(-1)
     offsets = torch.stack((torch.cos(angle), torch.sin(angle)), -1) * reach
-    return offsets, distance < lidar_range
+    return distance, offsets, distance < lidar_range
 
 
 def collision_aversion(
@@ -503,14 +513,13 @@ def _unary_terms(inputs: EnergyInputs, k: GibbsCoefficients) -> dict[str, Tensor
     _check_vectors("velocities", v, p)
     _check_vectors("actions", a, p)
     _check_lidar(lidar, p)
-    offsets, visible = nearest_obstacle(
-        lidar, inputs.lidar_range, inputs.ray_angles, inputs.ray_start
-    )
+    angles = _ray_angles(lidar, inputs.lidar_range, inputs.ray_angles, inputs.ray_start)
+    d_oi, offsets, visible = _nearest(lidar, inputs.lidar_range, angles, inputs.ray_start)
     return {
         "psi_t": position_tracking(p, inputs.target_position, k),
         "psi_k": motion_smoothness(v, inputs.target_velocity, k),
         "psi_c": control(a, k),
-        "psi_o": obstacle_avoidance(lidar, k),
+        "psi_o": _obstacle_well(d_oi, k),  # = obstacle_avoidance(lidar, k), one min fewer
         "psi_b": collision_aversion(v, offsets, k, visible),
     }
 
@@ -534,15 +543,32 @@ def local_energy_terms(
     if neighbours is None:
         raise ValueError("inputs.neighbours is needed for the pairwise terms")
     _check_neighbours(neighbours, positions)
-    p_ji = relative(positions)  # [e, i, j] = p_j - p_i
-    v_ji = relative(velocities)
+    psi_d, psi_v = _pairwise_terms(positions, velocities, k)
     count = neighbours.sum(-1).clamp_min(1).to(positions.dtype)
     zero = torch.zeros((), dtype=positions.dtype, device=positions.device)
-    psi_d = position_alignment(torch.sqrt(_safe_sq_norm(p_ji)), k)
-    psi_v = velocity_alignment(p_ji, v_ji, k)
     terms["psi_d"] = torch.where(neighbours, psi_d, zero).sum(-1) / count
     terms["psi_v"] = torch.where(neighbours, psi_v, zero).sum(-1) / count
     return terms
+
+
+def _pairwise_terms(
+    positions: Tensor, velocities: Tensor, k: GibbsCoefficients
+) -> tuple[Tensor, Tensor]:
+    """psi_d and psi_v ``[n_envs, n_agents, n_agents]`` of every ordered pair, coordinate by coordinate.
+
+    The same arithmetic as `position_alignment` of ``sqrt(_safe_sq_norm(p_ji))`` and
+    `velocity_alignment` of ``(p_ji, v_ji)`` (tests compare them), on x and y apart: broadcasts and
+    sums over a last axis of size 2 are several times slower on CPU than these [E, N, N] operations,
+    and they were most of a Gibbs step's reward cost.
+    """
+    px, py = positions[..., 0], positions[..., 1]
+    vx, vy = velocities[..., 0], velocities[..., 1]
+    dx, dy = px.unsqueeze(1) - px.unsqueeze(2), py.unsqueeze(1) - py.unsqueeze(2)  # p_ji
+    dvx, dvy = vx.unsqueeze(1) - vx.unsqueeze(2), vy.unsqueeze(1) - vy.unsqueeze(2)  # v_ji
+    sq = (dx * dx + dy * dy).clamp_min(torch.finfo(positions.dtype).tiny)
+    psi_d = position_alignment(torch.sqrt(sq), k)
+    closing = -(dvx * dx + dvy * dy) / sq
+    return psi_d, k.c_v * closing.clamp_min(0.0)
 
 
 def local_rewards(inputs: EnergyInputs, coefficients: GibbsCoefficients | None = None) -> Tensor:

@@ -264,25 +264,30 @@ class FlockingEnv:
             ),
             dim=-1,
         )
-        rel = torch.zeros(E, N, K, 4, device=self.device)
+        # Each of the K slots holds the flat index e·N + j of a neighbour's row, an empty slot
+        # the index E·N of an appended zero row: one gather per output, no zero-fill and no
+        # masking pass over the neighbour actions [E, N, K, |A|] (most of a Gibbs step's memory
+        # traffic: 100 MB at 8192 envs of 10 robots).
+        blank = E * N
         mask = torch.zeros(E, N, K, dtype=torch.bool, device=self.device)
+        slot = torch.full((E, N, K), blank, dtype=torch.long, device=self.device)
         index = torch.full((E, N, K), -1, dtype=torch.long, device=self.device)
-        n_a = self._prev_dist.shape[-1]
-        acts = torch.zeros(E, N, K, n_a, device=self.device)
         if k > 0:
             masked = dist.masked_fill(~nbrs, float("inf"))
             vals, idx = torch.topk(masked, k, dim=-1, largest=False, sorted=True)  # nearest first
             ok = torch.isfinite(vals)
-            flat = (idx + (torch.arange(E, device=self.device) * N).view(E, 1, 1)).reshape(-1)
-            pj = w.positions.reshape(-1, 2).index_select(0, flat).view(E, N, k, 2)
-            vj = w.velocities.reshape(-1, 2).index_select(0, flat).view(E, N, k, 2)
-            aj = self._prev_dist.reshape(-1, n_a).index_select(0, flat)
-            okf = ok.unsqueeze(-1)
-            rel[:, :, :k, :2] = torch.where(okf, pj - w.positions.unsqueeze(2), 0.0)
-            rel[:, :, :k, 2:] = torch.where(okf, vj - w.velocities.unsqueeze(2), 0.0)
+            offset = (torch.arange(E, device=self.device) * N).view(E, 1, 1)
             mask[:, :, :k] = ok
+            slot[:, :, :k] = torch.where(ok, idx + offset, blank)
             index[:, :, :k] = torch.where(ok, idx, -1)
-            acts[:, :, :k] = torch.where(okf, aj.view(E, N, k, n_a), 0.0)
+        own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
+        rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
+        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4) - own.unsqueeze(2)
+        rel = torch.where(mask.unsqueeze(-1), rel, 0.0)  # (p_j − p_i, v_j − v_i), 0 where empty
+        prev = self._prev_dist
+        n_a = prev.shape[-1]
+        table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
+        acts = table.index_select(0, slot.view(-1)).view(E, N, K, n_a)
         return {
             "ego": ego,
             "neighbours": rel,
@@ -417,9 +422,9 @@ class FlockingEnv:
         acc = self._accelerations(actions)
         if self.discrete:
             if action_distributions is None:
-                next_dist = torch.nn.functional.one_hot(
-                    actions.to(self.device, torch.long), self.n_actions
-                ).float()
+                idx = actions.to(self.device, torch.long).unsqueeze(-1)  # one-hot, in float
+                next_dist = torch.zeros(*idx.shape[:-1], self.n_actions, device=self.device)
+                next_dist.scatter_(-1, idx, 1.0)
             else:
                 next_dist = self._check_distributions(action_distributions, actions)
         else:

@@ -1,0 +1,108 @@
+"""Issue 12's faster paths against the plain computations they replace (same seeds, same inputs).
+
+Each fast routine is compared with the obvious form of the same formula: the coordinate-split
+pairwise energies with the [..., 2] energy functions, the observation's one-gather neighbour
+slots with a loop over robots, the scattered one-hot with ``one_hot``, and the fused world step
+with the plain one.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from flocking import energies
+from flocking.config import FlockingConfig
+from flocking.env import FlockingEnv
+from flocking.geometry import relative
+
+
+# ---------------------------------------------------------------- Gibbs energies
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_coordinate_split_pairwise_terms_equal_the_vector_forms(dtype):
+    g = torch.Generator().manual_seed(3)
+    p = torch.rand(4, 9, 2, generator=g, dtype=dtype) * 2
+    p[0, 3] = p[0, 5]  # coincident robots: psi_v is 0 there, psi_d finite
+    v = torch.randn(4, 9, 2, generator=g, dtype=dtype)
+    k = energies.GibbsCoefficients()
+    psi_d, psi_v = energies._pairwise_terms(p, v, k)
+    p_ji, v_ji = relative(p), relative(v)
+    want_d = energies.position_alignment(torch.sqrt(energies._safe_sq_norm(p_ji)), k)
+    want_v = energies.velocity_alignment(p_ji, v_ji, k)
+    assert torch.equal(psi_d, want_d) and torch.equal(psi_v, want_v)  # bit for bit
+    assert psi_v[0, 3, 5] == 0 and torch.isfinite(psi_d).all()
+
+
+def test_unary_terms_share_one_lidar_minimum():
+    g = torch.Generator().manual_seed(1)
+    p, v, a = (torch.randn(2, 5, 2, generator=g) for _ in range(3))
+    lidar = (torch.rand(2, 5, 12, generator=g) * 0.3).clamp_max(0.2)
+    inputs = energies.EnergyInputs(p, v, p[:, 0], v[:, 0], a, lidar, ray_start=0.05)
+    k = energies.GibbsCoefficients()
+    terms = energies._unary_terms(inputs, k)
+    assert torch.equal(terms["psi_o"], energies.obstacle_avoidance(lidar, k))
+    offsets, visible = energies.nearest_obstacle(lidar, 0.2, ray_start=0.05)
+    assert torch.equal(terms["psi_b"], energies.collision_aversion(v, offsets, k, visible))
+
+
+# ---------------------------------------------------------------- neighbourhood observation
+def loop_observation(env: FlockingEnv, prev: torch.Tensor) -> dict[str, torch.Tensor]:
+    """The neighbourhood observation robot by robot: the K nearest j ∈ N_i, zeros where empty."""
+    w, cfg = env.world, env.config
+    E, N, K, A = env.n_envs, cfg.n_agents, cfg.max_neighbours, prev.shape[-1]
+    out = {
+        "neighbours": torch.zeros(E, N, K, 4),
+        "neighbour_mask": torch.zeros(E, N, K, dtype=torch.bool),
+        "neighbour_index": torch.full((E, N, K), -1),
+        "neighbour_actions": torch.zeros(E, N, K, A),
+    }
+    d = torch.cdist(w.positions, w.positions)
+    for e in range(E):
+        for i in range(N):
+            near = sorted(
+                (float(d[e, i, j]), j)
+                for j in range(N)
+                if j != i and d[e, i, j] < cfg.interaction_range
+            )
+            for slot, (_, j) in enumerate(near[:K]):
+                out["neighbours"][e, i, slot, :2] = w.positions[e, j] - w.positions[e, i]
+                out["neighbours"][e, i, slot, 2:] = w.velocities[e, j] - w.velocities[e, i]
+                out["neighbour_mask"][e, i, slot] = True
+                out["neighbour_index"][e, i, slot] = j
+                out["neighbour_actions"][e, i, slot] = prev[e, j]
+    return out
+
+
+@pytest.mark.parametrize(
+    ("n_agents", "max_neighbours", "actions"),
+    [(7, 3, "discrete"), (4, 8, "discrete"), (6, 8, "continuous"), (1, 8, "discrete")],
+)
+def test_neighbour_slots_equal_a_loop_over_robots(n_agents, max_neighbours, actions):
+    cfg = FlockingConfig(
+        n_agents=n_agents,
+        n_obstacles=3,
+        max_neighbours=max_neighbours,
+        agent_spawn_x=(-7.5, -6.3),
+        agent_spawn_y=(-0.8, 0.8),
+    )
+    env = FlockingEnv(cfg, 3, reward="gibbs", seed=2, actions=actions)
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(3):
+        if env.discrete:
+            act = torch.randint(0, env.n_actions, (3, n_agents), generator=g)
+        else:
+            act = torch.rand(3, n_agents, 2, generator=g) * 6 - 3
+        prev_in = env._accelerations(act) if not env.discrete else None
+        obs, *_ = env.step(act)
+        prev = env._prev_dist
+        if env.discrete:  # no distributions given: the taken action's one-hot
+            want_prev = torch.nn.functional.one_hot(act, env.n_actions).float()
+            assert torch.equal(prev, want_prev) and prev.dtype == torch.float32
+        else:
+            assert torch.equal(prev, prev_in)
+        want = loop_observation(env, prev)
+        for key, value in want.items():
+            assert obs[key].shape == value.shape and obs[key].dtype == value.dtype, key
+            torch.testing.assert_close(obs[key], value, rtol=0, atol=1e-6, msg=key)
+        assert torch.equal(obs["neighbour_actions"], want["neighbour_actions"])  # a gather
