@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test demo bench lint format clean exercise
+.PHONY: setup test demo bench lint format clean exercise notebooks
 
 setup: $(STAMP)
 
@@ -28,6 +28,8 @@ demo: setup
 		m=$$(basename $$f .py); echo "=== python -m book.$$m ==="; \
 		$(PY) -m book.$$m || exit 1; \
 	done
+	@echo "=== python -m book.errata --gather runs/checks ==="
+	@$(PY) -m book.errata --gather runs/checks
 
 bench: $(BENCH_STAMP)
 	@for f in tests/bench/bench_*.py; do \
@@ -39,6 +41,16 @@ N ?=
 exercise: setup
 	@test -n "$(N)" || { echo "usage: make exercise N=3.1  (python -m book.exercises list shows them)"; exit 1; }
 	@$(PY) -m book.exercises check $(N)
+
+# The `# %%` scripts as .ipynb copies under runs/notebooks/ (book/notebooks.py; `notebooks` extra).
+NOTEBOOKS_STAMP := $(VENV)/.installed-notebooks
+
+$(NOTEBOOKS_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,notebooks]'
+	@touch $@
+
+notebooks: $(NOTEBOOKS_STAMP)
+	$(PY) -m book.notebooks
 
 lint: setup
 	$(PY) -m ruff check .
