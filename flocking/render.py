@@ -55,12 +55,28 @@ __all__ = [
     "start_recording",
 ]
 
-ROBOT_COLOUR = (40, 90, 200)
-COLLIDED_COLOUR = (220, 40, 40)
-OBSTACLE_COLOUR = (90, 90, 90)
+ROBOT_COLOUR = (70, 140, 230)
+COLLIDED_COLOUR = (230, 50, 50)
+OBSTACLE_COLOUR = (120, 120, 120)
 TARGET_COLOUR = (140, 230, 120)
-LIDAR_COLOUR = (150, 150, 150)  # Figure 6.2 draws black on white; grey reads on either theme
-ACTION_COLOUR = (60, 140, 255)
+LIDAR_COLOUR = (200, 200, 200, 110)  # Figure 6.2 draws black on white; faint light grey on black
+ACTION_COLOUR = (255, 200, 60)  # Figure 6.2's "long lines": a warm colour, apart from the robots'
+
+# Figure 6.2's markers, for the legend drawn beside the flock: (label, colour)
+EPISODE_LEGEND = (
+    ("robot", ROBOT_COLOUR),
+    ("robot that has collided", COLLIDED_COLOUR),
+    ("obstacle", OBSTACLE_COLOUR),
+    ("target p_c", TARGET_COLOUR),
+    ("action (acceleration)", ACTION_COLOUR),
+    ("LIDAR ray that hits", LIDAR_COLOUR[:3]),
+)
+# the per-step metrics record_episode logs: name -> (axis title, y range or None for the data's)
+EPISODE_METRICS = {
+    "collided": ("robots that have collided so far", None),
+    "flocking_order": ("flocking order Phi_order (Def. 6.2)", (-1.0, 1.0)),
+    "mean_reward": ("mean reward per robot this step", None),
+}
 
 
 def start_recording(
@@ -155,6 +171,7 @@ class Plot:
         legend_width: float = 1.6,
         x_ticks: np.ndarray | None = None,
         y_ticks: np.ndarray | None = None,
+        offset: tuple[float, float] = (0.0, 0.0),
     ) -> None:
         (x0, x1), (y0, y1) = map(float, x_range), map(float, y_range)
         for name, lo, hi in (("x_range", x0, x1), ("y_range", y0, y1)):
@@ -166,6 +183,7 @@ class Plot:
         self.width, self.height, self.legend_width = float(width), float(height), legend_width
         self.x_ticks = nice_ticks(x0, x1) if x_ticks is None else np.asarray(x_ticks, float)
         self.y_ticks = nice_ticks(y0, y1) if y_ticks is None else np.asarray(y_ticks, float)
+        self.offset = np.array(offset, dtype=np.float64)  # where the box's bottom-left corner is
         self._legend: list[tuple[str, tuple[int, ...]]] = []
 
     def to_view(self, x: object, y: object) -> np.ndarray:
@@ -175,11 +193,11 @@ class Plot:
         (x0, x1), (y0, y1) = self.x_range, self.y_range
         sx = self.width / (x1 - x0)
         sy = self.height / (y1 - y0)
-        return np.stack([sx * (x - x0), -sy * (y - y0)], axis=-1)
+        return np.stack([sx * (x - x0), -sy * (y - y0)], axis=-1) + self.offset
 
     def from_view(self, xy: object) -> np.ndarray:
         """View coordinates ``[n, 2]`` -> data coordinates (the inverse of :meth:`to_view`)."""
-        xy = np.asarray(xy, np.float64)
+        xy = np.asarray(xy, np.float64) - self.offset
         (x0, x1), (y0, y1) = self.x_range, self.y_range
         x = xy[..., 0] * (x1 - x0) / self.width + x0
         y = -xy[..., 1] * (y1 - y0) / self.height + y0
@@ -187,23 +205,26 @@ class Plot:
 
     def bounds(self) -> rrb.VisualBounds2D:
         """The view's visual bounds: the box, its tick labels and titles, and the legend."""
+        (ox, oy) = self.offset
         return rrb.VisualBounds2D(
-            x_range=[-0.55, self.width + self.legend_width],
-            y_range=[-self.height - 0.45, 0.55],
+            x_range=[ox - 0.55, ox + self.width + self.legend_width],
+            y_range=[oy - self.height - 0.45, oy + 0.55],
         )
 
     def log_axes(self, rec: rr.RecordingStream) -> None:
         """The frame, grid lines, tick labels and the two axis titles (static)."""
         w, h = self.width, self.height
-        xt = self.to_view(self.x_ticks, np.full(len(self.x_ticks), self.y_range[0]))[:, 0]
-        yt = self.to_view(np.full(len(self.y_ticks), self.x_range[0]), self.y_ticks)[:, 1]
+        o = self.offset
+        xt = self.to_view(self.x_ticks, np.full(len(self.x_ticks), self.y_range[0]))[:, 0] - o[0]
+        yt = self.to_view(np.full(len(self.y_ticks), self.x_range[0]), self.y_ticks)[:, 1] - o[1]
         grid = [[[x, 0.0], [x, -h]] for x in xt] + [[[0.0, y], [w, y]] for y in yt]
+        grid = [np.array(g) + o for g in grid]
         rec.log(
             f"{self.path}/axes/grid",
             rr.LineStrips2D(grid, colors=GRID_COLOUR, radii=rr.Radius.ui_points(0.5)),
             static=True,
         )
-        frame = [[0.0, -h], [0.0, 0.0], [w, 0.0]]
+        frame = np.array([[0.0, -h], [0.0, 0.0], [w, 0.0]]) + o
         rec.log(
             f"{self.path}/axes/frame",
             rr.LineStrips2D([frame], colors=AXIS_COLOUR, radii=rr.Radius.ui_points(1.0)),
@@ -213,7 +234,7 @@ class Plot:
         rec.log(
             f"{self.path}/axes/x_ticks",
             rr.Points2D(
-                np.stack([xt, np.full(len(xt), 0.02)], 1),
+                np.stack([xt, np.full(len(xt), 0.02)], 1) + o,
                 radii=0.0,
                 colors=AXIS_COLOUR,
                 labels=[_tick_text(v) for v in self.x_ticks],
@@ -224,7 +245,7 @@ class Plot:
         rec.log(
             f"{self.path}/axes/y_ticks",
             rr.Points2D(
-                np.stack([np.full(len(yt), -0.25), yt - 0.06], 1),
+                np.stack([np.full(len(yt), -0.25), yt - 0.06], 1) + o,
                 radii=0.0,
                 colors=AXIS_COLOUR,
                 labels=[_tick_text(v) for v in self.y_ticks],
@@ -235,7 +256,7 @@ class Plot:
         rec.log(
             f"{self.path}/axes/titles",
             rr.Points2D(
-                [[w / 2, 0.25], [0.0, -h - 0.3]],
+                np.array([[w / 2, 0.25], [w / 2, -h - 0.3]]) + o,
                 radii=0.0,
                 colors=AXIS_COLOUR,
                 labels=[self.x_label, self.y_label],
@@ -276,7 +297,7 @@ class Plot:
         rec.log(
             f"{self.path}/legend",
             rr.Points2D(
-                np.stack([np.full(len(y), x), y], 1),
+                np.stack([np.full(len(y), x), y], 1) + self.offset,
                 radii=rr.Radius.ui_points(4.0),
                 colors=[c for _, c in self._legend],
                 labels=[label for label, _ in self._legend],
@@ -459,10 +480,15 @@ class EpisodeRecorder:
         action_scale: metres of arrow per unit of acceleration (0.1: the bound 3 draws 0.3 m).
         ray_angles: the LIDAR's ray angles; default ``2 pi k / l`` as in ``flocking.energies``.
         app_id: the recording's application (and recording) id.
+        follow: half-width in metres of a view that follows the flock's centre (as Figure 6.2,
+            "most obstacles off-screen"); None shows the whole arena.
+        description: the markdown of the text panel (default: what Figure 6.2 shows).
 
     Use as a context manager, or call :meth:`close`. Per step call :meth:`log_step` with one
     environment's arrays (``[N, 2]`` positions and actions, ``[N, l]`` LIDAR, ``[2]`` target), and
     :meth:`log_obstacles` whenever the obstacles change (at the first step and after a reset).
+    Metrics are kept until :meth:`close`, which draws each in its own titled plot
+    (``/metrics/<name>``), with a marker at the current step.
     """
 
     def __init__(
@@ -473,6 +499,8 @@ class EpisodeRecorder:
         action_scale: float = 0.1,
         ray_angles: np.ndarray | None = None,
         app_id: str = "gibbs_marl_episode",
+        follow: float | None = None,
+        description: str | None = None,
     ) -> None:
         self.path = Path(path)
         self.config = config
@@ -483,27 +511,67 @@ class EpisodeRecorder:
         )
         if angles.shape != (n,):
             raise ValueError(f"ray_angles must have shape ({n},), got {angles.shape}")
+        if follow is not None and not (math.isfinite(follow) and follow > 0):
+            raise ValueError(f"follow must be a positive half-width in metres, got {follow!r}")
         self._directions = np.stack([np.cos(angles), np.sin(angles)], -1)  # [l, 2]
         self._ray_start = config.agent_radius if config.lidar_from_surface else 0.0
+        self.follow = follow
         L = config.arena_half_size
-        blueprint = rrb.Blueprint(
+        half = L if follow is None else float(follow)
+        legend_x = half * 1.55
+        blueprint = figure_blueprint(
             rrb.Horizontal(
                 rrb.Spatial2DView(
-                    origin="/world",
-                    name="flock",
-                    visual_bounds=rrb.VisualBounds2D(x_range=[-L, L], y_range=[-L, L]),
+                    origin="/",
+                    contents=["+ /world/**", "+ /legend/**"],
+                    name="Figure 6.2: the flock" + (" (view follows its centre)" if follow else ""),
+                    visual_bounds=rrb.VisualBounds2D(
+                        x_range=[-half, half * 2.1], y_range=[-half, half]
+                    ),
                 ),
-                rrb.TimeSeriesView(origin="/metrics", name="metrics"),
+                rrb.Spatial2DView(
+                    origin="/metrics",
+                    name="metrics per step",
+                    visual_bounds=rrb.VisualBounds2D(
+                        x_range=[-0.75, 4.3], y_range=[-2.1, 2.6 * (len(EPISODE_METRICS) - 1) + 0.6]
+                    ),
+                ),
                 column_shares=[2, 1],
             ),
-            rrb.TimePanel(state="collapsed"),
+            timeline="step",
+            main_share=4.0,
         )
         self._rec = start_recording(app_id, self.path, blueprint)
         corners = [[-L, -L], [L, -L], [L, L], [-L, L], [-L, -L]]
         self._rec.log(
-            "world/arena", rr.LineStrips2D([corners], colors=(150, 150, 150)), static=True
+            "world/arena",
+            rr.LineStrips2D([corners], colors=AXIS_COLOUR, radii=rr.Radius.ui_points(1.0)),
+            static=True,
         )
-        self._metric_names: set[str] = set()
+        # the key, right of the flock, on an opaque panel drawn over the world passing beneath it
+        self._rec.log(
+            "legend/panel",
+            rr.Transform3D(
+                translation=[half * 1.02, -3 * half, 0.0], scale=[half * 2, half * 6, 1]
+            ),
+            rr.Image(np.full((1, 1, 3), 13, np.uint8), draw_order=40.0),
+            static=True,
+        )
+        ys = half * (-0.8 + 0.22 * np.arange(len(EPISODE_LEGEND)))
+        self._rec.log(
+            "legend/key",
+            rr.Points2D(
+                np.stack([np.full(len(ys), legend_x), ys], 1),
+                radii=rr.Radius.ui_points(5.0),
+                colors=[c for _, c in EPISODE_LEGEND],
+                labels=[label for label, _ in EPISODE_LEGEND],
+                show_labels=True,
+                draw_order=50.0,
+            ),
+            static=True,
+        )
+        log_description(self._rec, description or EPISODE_DESCRIPTION)
+        self._metrics: dict[str, list[tuple[int, float]]] = {}
         self._closed = False
 
     def log_obstacles(self, obstacles: object, step: int = 0) -> None:
@@ -529,8 +597,9 @@ class EpisodeRecorder:
         """Log the state after step ``step`` of one environment.
 
         ``positions [N, 2]``, ``target_position [2]``; optional ``actions [N, 2]`` (accelerations),
-        ``lidar [N, l]`` (readings), ``collided [N]`` (bool: colours those robots red) and
-        ``metrics`` (name -> number, each a time series under ``/metrics``).
+        ``lidar [N, l]`` (readings: only rays that hit something, reading < range, are drawn),
+        ``collided [N]`` (bool: colours those robots red) and ``metrics`` (name -> number, each
+        plotted against the step when the recording closes).
         """
         if self._closed:
             raise ValueError("the recording is closed")
@@ -538,6 +607,9 @@ class EpisodeRecorder:
         p = _numpy(positions, "positions", (n, 2))
         rec = self._rec
         rec.set_time("step", sequence=int(step))
+        if self.follow is not None:  # the camera: /world moves so the flock's centre stays put
+            centre = p.mean(axis=0)
+            rec.log("world", rr.Transform3D(translation=[-centre[0], -centre[1], 0.0]))
         colours = np.tile(np.array(ROBOT_COLOUR, np.uint8), (n, 1))
         if collided is not None:
             hit = _numpy(collided, "collided", (n,)).astype(bool)
@@ -552,26 +624,76 @@ class EpisodeRecorder:
             readings = _numpy(lidar, "lidar", (n, self.config.lidar_rays))
             start = p[:, None, :] + self._ray_start * self._directions[None]
             end = start + readings[..., None] * self._directions[None]
-            strips = np.stack([start, end], 2).reshape(-1, 2, 2)
-            rec.log("world/lidar/rays", rr.LineStrips2D(strips, colors=LIDAR_COLOUR, radii=0.004))
+            touching = readings < self.config.lidar_range - 1e-9  # [N, l]
+            strips = np.stack([start[touching], end[touching]], 1)  # [k, 2, 2]
             rec.log(
-                "world/lidar/hits", rr.Points2D(end.reshape(-1, 2), radii=0.01, colors=LIDAR_COLOUR)
+                "world/lidar/rays",
+                rr.LineStrips2D(strips, colors=LIDAR_COLOUR, radii=rr.Radius.ui_points(0.75)),
+            )
+            rec.log(
+                "world/lidar/hits",
+                rr.Points2D(end[touching], radii=rr.Radius.ui_points(1.5), colors=LIDAR_COLOUR),
             )
         if actions is not None:
             a = _numpy(actions, "actions", (n, 2))
             rec.log(
                 "world/actions",
-                rr.Arrows2D(origins=p, vectors=a * self.action_scale, colors=ACTION_COLOUR),
+                rr.Arrows2D(
+                    origins=p,
+                    vectors=a * self.action_scale,
+                    colors=ACTION_COLOUR,
+                    radii=rr.Radius.ui_points(1.5),
+                ),
             )
         for name, value in (metrics or {}).items():
-            if name not in self._metric_names:
-                rec.log(f"metrics/{name}", rr.SeriesLines(names=name), static=True)
-                self._metric_names.add(name)
-            rec.log(f"metrics/{name}", rr.Scalars(float(value)))
+            self._metrics.setdefault(name, []).append((int(step), float(value)))
+
+    def _log_metric_plots(self) -> None:
+        """Each metric in its own plot, stacked: the whole curve static, a marker per step."""
+        rec = self._rec
+        for i, (name, points) in enumerate(self._metrics.items()):
+            steps = np.array([t for t, _ in points], dtype=np.float64)
+            values = np.array([v for _, v in points], dtype=np.float64)
+            title, y_range = EPISODE_METRICS.get(name, (name, None))
+            y_ticks = None
+            if name == "collided":  # a count from 0: a flat 0 reads as "no collision"
+                y_range = (0.0, max(1.0, float(np.nanmax(values))) * 1.05)
+                y_ticks = nice_ticks(*y_range)
+                y_ticks = y_ticks[y_ticks == np.round(y_ticks)]
+            elif y_range is None:
+                lo, hi = float(np.nanmin(values)), float(np.nanmax(values))
+                pad = max(0.08 * (hi - lo), 1e-3)
+                y_range = (lo - pad, hi + pad)
+            x_hi = max(float(steps.max()), float(steps.min()) + 1.0)
+            plot = Plot(
+                f"metrics/{name}",
+                x_range=(float(steps.min()), x_hi),
+                y_range=y_range,
+                x_label="step (dt = 0.1 s)",
+                y_label=title,
+                height=1.6,
+                legend_width=0.3,
+                y_ticks=y_ticks,
+                offset=(0.0, 2.6 * i),
+            )
+            plot.log_axes(rec)
+            plot.log_line(rec, "value", steps, values, series_colour(i), title)
+            xy = plot.to_view(steps, values)
+            rec.send_columns(
+                f"metrics/{name}/now",
+                indexes=[rr.TimeColumn("step", sequence=steps.astype(np.int64))],
+                columns=rr.Points2D.columns(positions=xy).partition([1] * len(xy)),
+            )
+            rec.log(
+                f"metrics/{name}/now",
+                rr.Points2D.from_fields(radii=rr.Radius.ui_points(4.0), colors=series_colour(i)),
+                static=True,
+            )
 
     def close(self) -> Path:
-        """Flush and close the file; returns its path."""
+        """Draw the metric plots, flush and close the file; returns its path."""
         if not self._closed:
+            self._log_metric_plots()
             self._rec.flush()
             self._rec.disconnect()
             self._closed = True
@@ -584,6 +706,21 @@ class EpisodeRecorder:
         self.close()
 
 
+EPISODE_DESCRIPTION = """# Figure 6.2: a flock among obstacles
+
+The report's Figure 6.2 (Section 6.2): robots flocking among obstacles towards a target.
+
+- **blue discs**: robots (red once a robot has collided; Def. 6.1 counts it a failure)
+- **grey discs**: obstacles; **green**: the target p_c the flock tracks
+- **yellow arrows**: each robot's action, its acceleration (0.1 m of arrow per unit)
+- **faint grey lines with dots**: LIDAR rays that hit a robot or an obstacle (12 rays,
+  range 0.2 m); rays that see nothing are not drawn
+
+Right: per step, robots collided so far, the flocking order (Def. 6.2: 1 when every robot
+heads the way of its neighbours) and the mean reward. Scrub the time panel's `step`.
+"""
+
+
 def record_episode(
     path: str | Path,
     actor: object,
@@ -592,14 +729,17 @@ def record_episode(
     steps: int = 200,
     seed: int | None = None,
     env_index: int = 0,
+    follow: float | None = 3.0,
 ) -> Path:
     """Record one environment of an evaluation episode of ``actor`` (Figure 6.2's view).
 
     ``actor`` is a ``flocking.evaluation`` actor (a classical controller in ``ControllerActor``, a
     learned policy in ``PolicyActor``); the episode is the one ``flocking.evaluation.rollout`` runs
     with the same ``seed`` (default ``EVALUATION_SEED``). Defaults: the figure's 30 robots and 50
-    obstacles. Metrics per step: ``success_rate`` (robots not yet collided), ``flocking_order``
-    (Definition 6.2 at that step) and ``mean_reward``.
+    obstacles, and a view that follows the flock (``follow`` metres each side of its centre; None:
+    the whole arena). Metrics per step: ``collided`` (robots that have collided so far: Definition
+    6.1's success rate is one minus its last value over N), ``flocking_order`` (Definition 6.2 at
+    that step) and ``mean_reward``.
     """
     from flocking.config import FlockingConfig
     from flocking.evaluation import EVALUATION_SEED, rollout
@@ -611,7 +751,7 @@ def record_episode(
         raise ValueError(f"steps must be an int >= 1, got {steps!r}")
     e = env_index
     collided = torch.zeros(config.n_agents, dtype=torch.bool)
-    with EpisodeRecorder(path, config) as rec:
+    with EpisodeRecorder(path, config, follow=follow) as rec:
 
         def lidar_of(obs: object) -> torch.Tensor:
             return obs["lidar"][e] if isinstance(obs, dict) else obs[e, :, 6:]  # type: ignore[index]
@@ -635,7 +775,7 @@ def record_episode(
                 lidar=lidar_of(obs),
                 collided=collided,
                 metrics={
-                    "success_rate": 1.0 - collided.float().mean().item(),
+                    "collided": float(collided.sum()),
                     "flocking_order": float(order.nan_to_num(0.0)),
                     "mean_reward": float(rewards[e].mean()),
                 },

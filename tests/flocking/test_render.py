@@ -130,20 +130,25 @@ def test_episode_recording(tmp_path):
                 actions=np.tile([3.0, 0.0], (3, 1)),
                 lidar=lidar,
                 collided=np.array([t >= 2, False, False]),
-                metrics={"success_rate": 1.0 - (t >= 2) / 3, "flocking_order": 0.5},
+                metrics={"collided": float(t >= 2), "flocking_order": 0.5},
             )
     path = tmp_path / "ep.rrd"
     rows = recording_rows(path)
     for entity in ("robots", "target", "actions", "lidar/rays", "lidar/hits"):
         assert rows[f"/world/{entity}"] == steps, entity
     assert rows["/world/obstacles"] == 1 and rows["/world/arena"] == 1
-    assert rows["/metrics/success_rate"] == steps + 1  # + the static series style
+    assert rows["/legend/key"] == 1 and rows["/description"] == 1
+    # each metric: its whole curve in one static row, a marker per step (+ its static style)
+    for name in ("collided", "flocking_order"):
+        assert rows[f"/metrics/{name}/series/value"] == 1
+        assert rows[f"/metrics/{name}/now"] == steps + 1
+        assert rows[f"/metrics/{name}/axes/titles"] == 1
     radii = column(path, "/world/robots", "Points2D:radii")
     assert all(r == pytest.approx([cfg.agent_radius]) for r in radii)
     obstacle_radii = column(path, "/world/obstacles", "Points2D:radii")
     assert obstacle_radii == [pytest.approx([cfg.obstacle_radius])]
     strips = column(path, "/world/lidar/rays", "LineStrips2D:strips")
-    assert len(strips[0]) == 3 * cfg.lidar_rays
+    assert len(strips[0]) == 1  # only the ray that hits something (reading < range) is drawn
     # robot 0's first ray (along +x) starts on its surface and is 0.05 long
     (x0, y0), (x1, y1) = strips[0][0]
     assert x1 - x0 == pytest.approx(0.05, abs=1e-5) and y1 == pytest.approx(y0, abs=1e-5)
@@ -153,8 +158,10 @@ def test_episode_recording(tmp_path):
     )
     arrows = column(path, "/world/actions", "Arrows2D:vectors")
     assert arrows[0][0] == pytest.approx([0.3, 0.0])  # |a| = 3 drawn 0.3 m long
-    success = [v[0] for v in column(path, "/metrics/success_rate", "Scalars:scalars")]
-    assert success == pytest.approx([1.0, 1.0, 2 / 3, 2 / 3])
+    marker = [xy[0] for xy in column(path, "/metrics/collided/now", "Points2D:positions")]
+    assert [x for x, _ in marker] == sorted(x for x, _ in marker)  # one per step, left to right
+    ys = [y for _, y in marker]  # collided 0, 0, 1, 1: the last two drawn higher (view y down)
+    assert ys[0] == ys[1] > ys[2] == ys[3]
     colours = column(path, "/world/robots", "Points2D:colors")
     assert colours[0][0] != colours[3][0] and colours[3][1] == colours[0][1]
 
@@ -171,6 +178,8 @@ def test_episode_recorder_refuses_bad_shapes(tmp_path):
         rec.log_step(0, np.zeros((3, 2)), np.zeros(2))
     with pytest.raises(ValueError, match="ray_angles"):
         EpisodeRecorder(tmp_path / "b2.rrd", cfg, ray_angles=np.zeros(3))
+    with pytest.raises(ValueError, match="follow"):
+        EpisodeRecorder(tmp_path / "b3.rrd", cfg, follow=0.0)
 
 
 def test_record_rollout_through_the_env(tmp_path):
@@ -180,9 +189,8 @@ def test_record_rollout_through_the_env(tmp_path):
     path = record_rollout(tmp_path / "roll.rrd", OlfatiSaber.from_config(cfg), cfg, steps=6)
     rows = recording_rows(path)
     assert rows["/world/robots"] == 7 and rows["/world/actions"] == 6  # step 0 has no action
-    for name in ("success_rate", "flocking_order", "mean_reward"):
-        assert rows[f"/metrics/{name}"] == 6 + 1
-    success = [v[0] for v in column(path, "/metrics/success_rate", "Scalars:scalars")]
-    assert all(0.0 <= s <= 1.0 for s in success)
+    for name in ("collided", "flocking_order", "mean_reward"):
+        assert rows[f"/metrics/{name}/now"] == 6 + 1
+    assert rows["/world"] == 7  # the view follows the flock: one transform per step
     with pytest.raises(ValueError, match="steps"):
         record_rollout(tmp_path / "bad.rrd", OlfatiSaber(), cfg, steps=0)
