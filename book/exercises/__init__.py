@@ -83,6 +83,33 @@ def _register(*exercises: Exercise) -> dict[str, Exercise]:
 
 EXERCISES: dict[str, Exercise] = _register(
     Exercise(
+        "2.1",
+        "A factor over a 3-clique: which Markov properties survive",
+        2,
+        "ex2_1_three_clique",
+        "ch2:three_clique",
+        "Add phi(A, B, C) to a 4-cycle's pairwise model; predict from the graph which "
+        "independencies survive and check them on the joint (Defs. 2.5, 2.6, 2.9, Thm. 2.1).",
+    ),
+    Exercise(
+        "2.2",
+        "Damped loopy belief propagation on a frustrated grid",
+        2,
+        "ex2_2_damped_bp",
+        "ch2:damped_bp",
+        "Write the sum-product message update with damping; exact on a tree, convergent where "
+        "plain BP oscillates on a frustrated Ising grid (Section 2.4's message passing).",
+    ),
+    Exercise(
+        "2.3",
+        "The local Markov property: a site's conditional from its neighbours",
+        2,
+        "ex2_3_markov_blanket",
+        "ch2:markov_blanket",
+        "P(x_i | all others) from the factors that touch i alone (Def. 2.5), the step of every "
+        "Gibbs sampler, checked against the full conditional.",
+    ),
+    Exercise(
         "3.1",
         "A second pit in the treasure hunt",
         3,

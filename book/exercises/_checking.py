@@ -47,6 +47,8 @@ def shown_path(path: str | Path) -> str:
 
 def fmt(value: Any) -> str:
     """A value as the messages print it: numbers to 6 significant digits, arrays compactly."""
+    if isinstance(value, str):
+        return value
     if isinstance(value, bool | np.bool_):
         return str(bool(value))
     if isinstance(value, int | np.integer):
@@ -120,6 +122,19 @@ class StudentError(CheckFailure):
         super().__init__(text)
 
 
+def _raising_function(err: BaseException, module: ModuleType) -> str | None:
+    """The innermost function of the student's file in ``err``'s traceback (the unfilled gap)."""
+    path = getattr(module, "__file__", None)
+    if not path:
+        return None
+    frames = [
+        f
+        for f in traceback.extract_tb(err.__traceback__)
+        if Path(f.filename).resolve() == Path(path).resolve()
+    ]
+    return frames[-1].name if frames else None
+
+
 def module_path(module: ModuleType) -> str:
     """The student's file as the messages print it."""
     return shown_path(getattr(module, "__file__", None) or module.__name__)
@@ -135,8 +150,8 @@ def call(module: ModuleType, name: str, *args: Any, **kwargs: Any) -> Any:
         )
     try:
         return fn(*args, **kwargs)
-    except NotImplementedError:
-        raise NotStarted(module_path(module), name) from None
+    except NotImplementedError as err:
+        raise NotStarted(module_path(module), _raising_function(err, module) or name) from None
     except CheckFailure:
         raise
     except Exception as err:  # noqa: BLE001 - every error in student code becomes one line

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import pgm
 import rl
 from book.exercises import EXERCISES, load, run_check, run_module
 from book.exercises.__main__ import main
@@ -60,13 +61,67 @@ def test_starter_and_solution_files(exercise_id):
 def _planted(exercise_id: str, **functions) -> str:
     """The check's message for the reference solution with some functions replaced."""
     e = EXERCISES[exercise_id]
-    ref = load(e, solution=True)
-    fake = types.ModuleType(ref.__name__)
-    fake.__dict__.update(ref.__dict__)
-    fake.__dict__.update(functions)
+    path = ROOT / e.solution_path
+    fake = types.ModuleType(f"planted_{e.module}")
+    fake.__file__ = str(path)
+    exec(compile(path.read_text(), str(path), "exec"), fake.__dict__)  # its own globals
+    fake.__dict__.update(functions)  # so the solution's own calls reach the planted ones
     result = run_module(e, fake)
     assert result.status == "wrong", str(result)
     return result.message
+
+
+# ---------------------------------------------------------------- planted wrong answers, Ch 2
+
+
+def test_2_1_graph_left_unchanged_names_the_missing_edge():
+    msg = _planted("2.1", markov_graph_after=lambda graph, scope: graph)
+    assert msg.startswith("markov_graph_after(ladder, ('A', 'C', 'E')): edge A - C is missing")
+    assert "hint: a factor makes its scope a clique of the Markov network" in msg
+
+
+def test_2_1_every_old_independence_kept_names_a_lost_one():
+    def surviving_pairwise(graph, scope):
+        return [(ind.event1[0], ind.event2[0]) for ind in pgm.pairwise_independencies(graph)]
+
+    msg = _planted("2.1", surviving_pairwise=surviving_pairwise)
+    assert msg.startswith(
+        "surviving_pairwise: (A ⟂ C | B, D, E, F) in the new distribution: expected fails, "
+        "got holds"
+    )
+
+
+def test_2_2_undamped_update_does_not_converge_on_the_frustrated_grid():
+    ref = load(EXERCISES["2.2"], solution=True)
+
+    def update_messages(log_m, log_unary, log_pair, src, dst, rev, damping):
+        return ref.update_messages(log_m, log_unary, log_pair, src, dst, rev, 0.0)
+
+    msg = _planted("2.2", update_messages=update_messages)
+    assert msg.startswith(
+        "loopy_bp on the frustrated 3 x 3 grid with damping 0.5: converged: expected True, got False"
+    )
+
+
+def test_2_2_keeping_the_returning_message_is_wrong_even_on_a_tree():
+    ref = load(EXERCISES["2.2"], solution=True)
+
+    def update_messages(log_m, log_unary, log_pair, src, dst, rev, damping):
+        incoming = np.zeros_like(log_unary)
+        np.add.at(incoming, dst, log_m)
+        cavity = log_unary[src] + incoming[src]  # forgets to leave out m_{dst -> src}
+        new = ref.logsumexp(cavity[:, :, None] + log_pair, axis=1)
+        return new - ref.logsumexp(new, axis=1)[:, None]
+
+    msg = _planted("2.2", update_messages=update_messages)
+    assert msg.startswith("loopy_bp on a 5-variable chain (a tree): P(x_i = 1)[x_")
+    assert "leave out the message from j itself" in msg
+
+
+def test_2_3_unconditional_marginal_is_named():
+    msg = _planted("2.3", site_conditional=lambda P, site, x: P.marginal(site).values)
+    assert msg.startswith("site_conditional for Example 2.1, site ")
+    assert ": expected " in msg and "hint: multiply only the factors whose scope" in msg
 
 
 # ---------------------------------------------------------------- planted wrong answers, Ch 3
