@@ -155,6 +155,7 @@ class Factor:
         "_index",
         "_scaled",
         "_names",
+        "__weakref__",  # elimination keeps per-model caches that must not outlive the factors
     )
 
     def __init__(

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
+from functools import cached_property
 
 import numpy as np
 
@@ -43,6 +44,8 @@ from pgm.factor import (
 from pgm.graph import UndirectedGraph
 from pgm.inference.common import zero_probability
 from pgm.inference.elimination import (
+    EliminationCache,
+    all_marginals,
     elimination_order,
     forward_sample,
     log_partition_function,
@@ -73,7 +76,6 @@ class GibbsDistribution:
         self._cardinality = cardinality
         self._names = state_names(factors)  # also checks that the factors agree on them
         self._log_z: float | None = None
-        self._order: list[Variable] | None = None
         self._table: tuple[np.ndarray, float] | None = None
 
     @property
@@ -133,30 +135,33 @@ class GibbsDistribution:
     ) -> list[Variable]:
         """The order exact queries sum variables out in.
 
-        With no evidence (``exclude`` empty) it is the model's own order over all its variables,
-        found once (the model is immutable) and restricted to ``eliminate``: a query variable left
-        out of a good order costs at most one extra variable in the tables that hold it. With
-        evidence, a fresh order for the graph without the observed variables.
+        The model's own order over the variables not in ``exclude`` (observed evidence, taken out
+        of the graph), found once per set of them (the model is immutable), restricted to
+        ``eliminate``: a query variable left out of a good order costs at most one extra variable
+        in the tables that hold it.
         """
-        exclude = list(as_variables(exclude, self._cardinality))
+        exclude = as_variables(exclude, self._cardinality)
         if eliminate is not None:
             eliminate = as_variables(eliminate, self._cardinality)
-        if exclude:
-            return self._find_order(eliminate, exclude)
-        if self._order is None:
-            self._order = self._find_order(None, ())
-        if eliminate is None:
-            return list(self._order)
-        wanted = set(eliminate)
-        unknown = wanted - set(self._cardinality)
+        unknown = [v for v in (*exclude, *(eliminate or ())) if v not in self._cardinality]
         if unknown:
             raise ValueError(f"cannot eliminate {sorted(map(str, unknown))}: not in the model")
-        return [v for v in self._order if v in wanted]
+        order = self._elimination_cache.order(self._factors, exclude, self._find_order)
+        if eliminate is None:
+            return list(order)
+        wanted = set(eliminate)
+        return [v for v in order if v in wanted]
 
     def _find_order(
         self, eliminate: Iterable[Variable] | None, exclude: Iterable[Variable]
     ) -> list[Variable]:
         return elimination_order(self._factors, eliminate, exclude=exclude)
+
+    @cached_property
+    def _elimination_cache(self) -> EliminationCache:
+        """What exact queries on this model share (orders, plans, a forward pass), kept here so
+        that it lives as long as the model; :func:`pgm.variable_elimination` finds it."""
+        return EliminationCache(self._factors)
 
     def _scaled_joint(self) -> tuple[np.ndarray, float]:
         """(t, log m) with prod_c phi_c(x) = t[x] * m, axes in ``variables`` order.
@@ -252,13 +257,24 @@ class GibbsDistribution:
 
         ``evidence`` is a dict or a list of ``(variable, value)`` pairs, as everywhere in ``pgm``.
         """
-        evidence = as_assignment(evidence, "evidence")
-        query = as_variables(query, self._cardinality)
-        hidden = [v for v in self._cardinality if v not in evidence and v not in query]
-        order = self.elimination_order(
-            hidden, exclude=[v for v in evidence if v in self._cardinality]
-        )
-        return variable_elimination(self._factors, query, evidence, order=order)
+        return variable_elimination(self, query, evidence)
+
+    def marginals(
+        self,
+        variables: Iterable[Variable] | None = None,
+        evidence: Mapping[Variable, int] | None = None,
+    ) -> dict[Variable, Factor]:
+        """{v: P(x_v | e)} for each of ``variables`` (default: every variable not observed), all
+        from one calibrated pass of elimination forwards and backwards (:func:`all_marginals`):
+        about three queries' work for any number of variables, where asking ``marginal`` of each
+        in turn costs one elimination each.
+
+        >>> from pgm.examples import mutually_assured_destruction
+        >>> P = mutually_assured_destruction()
+        >>> {v: round(float(m.values[1]), 6) for v, m in P.marginals(["C", "A"]).items()}
+        {'C': 0.983995, 'A': 0.996238}
+        """
+        return all_marginals(self, evidence, variables=variables)
 
     def markov_network(self) -> UndirectedGraph:
         """The graph on ``variables`` whose edges join every two variables that share a factor."""

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 import string
+import weakref
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple
 
@@ -85,7 +86,16 @@ def _check_size(
     tables: Sequence[_Table], out_vars: tuple[Variable, ...], card: Mapping[Variable, int]
 ) -> dict[Variable, None]:
     """The variables one step joins (in order); a ValueError where the table would not fit."""
-    involved = dict.fromkeys([u for t in tables for u in t.vars] + list(out_vars))
+    return _check_join([t.vars for t in tables], out_vars, card)
+
+
+def _check_join(
+    scopes: Sequence[tuple[Variable, ...]],
+    out_vars: tuple[Variable, ...],
+    card: Mapping[Variable, int],
+) -> dict[Variable, None]:
+    """:func:`_check_size` for tables given by their variables."""
+    involved = dict.fromkeys([u for vs in scopes for u in vs] + list(out_vars))
     if len(involved) > len(string.ascii_letters):
         raise ValueError(
             f"an elimination step would join {len(involved)} variables in one table: the model's "
@@ -440,12 +450,56 @@ def variable_elimination(
     (whose own elimination order is then used, as the other inference routines accept one).
     ``query`` is a list of variables or a single one (``"A"``). ``order`` is the order in which the
     non-query, non-evidence variables are summed out (it may list the others too; they are
-    skipped); by default :func:`elimination_order`'s. A query variable may not also be evidence.
-    Evidence of probability zero is a ValueError (as in every inference routine).
+    skipped); by default the model's own order (:func:`elimination_order`'s over the variables not
+    observed, found once per model and set of observed variables) without the query variables.
+    A query variable may not also be evidence. Evidence of probability zero is a ValueError (as in
+    every inference routine).
+
+    Queries on the same model share what does not change between them (see
+    :class:`EliminationCache`); the answer is the same as the plain elimination's
+    (:func:`_variable_elimination_plain`) up to rounding. For the single-variable marginals of
+    many variables, :func:`all_marginals` answers them all from one calibrated pass.
     """
     model = factors
+    cache, factors, query, evidence, hidden = _query_inputs(model, query, evidence)
+    own = _own_order(cache, model, factors, evidence)
+    if order is None:
+        order = [v for v in own if v in hidden]
+    else:
+        order = _check_order(order, hidden)
+    table = cache.query(factors, query, evidence, order, own)
+    if table is None:  # bounds too wide (or zeros) for the unchecked plan: the plain path
+        return _eliminate_plainly(factors, cache, query, evidence, order)
+    return _normalised(
+        _Table(query, table, 0.0), cache.card, evidence, "variable elimination", cache.names
+    )
+
+
+def _variable_elimination_plain(
+    factors: Any,
+    query: Variable | Sequence[Variable],
+    evidence: Mapping[Variable, int] | None = None,
+    order: Sequence[Variable] | None = None,
+) -> Factor:
+    """:func:`variable_elimination` without plans or shared passes: every step joins its tables,
+    sums, rescales by the largest entry and checks for underflow, as :func:`_eliminate` does (the
+    oracle the fast path is tested against; also its fallback)."""
+    model = factors
+    cache, factors, query, evidence, hidden = _query_inputs(model, query, evidence)
+    if order is None:
+        order = [v for v in _own_order(cache, model, factors, evidence) if v in hidden]
+    else:
+        order = _check_order(order, hidden)
+    return _eliminate_plainly(factors, cache, query, evidence, order)
+
+
+def _query_inputs(
+    model: Any, query: Variable | Sequence[Variable], evidence: Mapping[Variable, int] | None
+) -> tuple[EliminationCache, list[Factor], tuple[Variable, ...], dict[Variable, int], set]:
+    """(cache, factors, query, evidence, hidden variables), each checked."""
     factors = factors_of(model, "variable elimination")
-    card = cardinalities(factors)
+    cache = _cache_of(model, factors)
+    card = cache.card
     query = as_variables(query, card)
     evidence = as_assignment(evidence or {}, "evidence")
     if len(set(query)) != len(query):
@@ -455,20 +509,39 @@ def variable_elimination(
             raise ValueError(f"query variable {q!r} is in no factor")
         if q in evidence:
             raise ValueError(f"query variable {q!r} is also given as evidence")
-    evidence = check_evidence(evidence, card, state_names(factors))
-    tables = _tables(factors, evidence)
-    hidden = [v for v in card if v not in evidence and v not in query]
-    if order is None:
-        find = getattr(model, "elimination_order", None)  # a GibbsDistribution's cached order
-        if callable(find):
-            order = find(hidden, exclude=list(evidence))
-        else:
-            order = elimination_order(factors, hidden, exclude=evidence)
-    else:
-        order = _check_order(order, hidden)
-    tables, _ = _eliminate(tables, order, card)
+    evidence = check_evidence(evidence, card, cache.names)
+    wanted = set(query)
+    hidden = {v for v in card if v not in evidence and v not in wanted}
+    return cache, factors, query, evidence, hidden
+
+
+def _own_order(
+    cache: EliminationCache,
+    model: Any,
+    factors: Sequence[Factor],
+    evidence: Mapping[Variable, int],
+) -> list[Variable]:
+    """The model's order over its free variables: a GibbsDistribution's own, else the cache's."""
+    find = getattr(model, "elimination_order", None)  # a GibbsDistribution's cached order
+    if callable(find):
+        return find(exclude=list(evidence))
+    return cache.order(factors, evidence)
+
+
+def _eliminate_plainly(
+    factors: Sequence[Factor],
+    cache: EliminationCache,
+    query: tuple[Variable, ...],
+    evidence: dict[Variable, int],
+    order: Sequence[Variable],
+) -> Factor:
+    tables, _ = _eliminate(_tables(factors, evidence), order, cache.card)
     return _normalised(
-        _combine(tables, query, card), card, evidence, "variable elimination", state_names(factors)
+        _combine(tables, query, cache.card),
+        cache.card,
+        evidence,
+        "variable elimination",
+        cache.names,
     )
 
 
@@ -484,6 +557,285 @@ def _normalised(
         raise zero_probability(routine, evidence)
     p = t.values / total
     return Factor._trusted(t.vars, tuple(card[v] for v in t.vars), p, bool(np.any(p == 0)), names)
+
+
+# -- the fast path: what every query on one model shares, worked out once ---------------------------
+#
+# A small model's single-variable query is mostly Python bookkeeping, not arithmetic: the 8 x 8
+# Ising grid's 63 steps build under 10^4 entries in all, microseconds of einsum each, while reading
+# the factors, finding the order and planning each step cost milliseconds a query. What depends only
+# on the model's factors and on which variables are observed is therefore worked out once per model
+# and kept in an :class:`EliminationCache`:
+#
+# - the cardinalities, state names and each factor's log range r_f = log(max phi_f / min phi_f);
+# - for a list of factors, the elimination order over the free variables, once per set of observed
+#   variables (a GibbsDistribution keeps its own); a query's order is its restriction;
+# - per query, a *plan*: each step's einsum subscripts, the tables it reads and the power of two
+#   that rescales its result, if any (below). Running a plan is one einsum per step and nothing else;
+# - the messages of the model's own forward pass (no variable kept), for the latest evidence: a
+#   query whose first variable comes k-th in the order starts with the same k steps, so it reads
+#   those messages instead of redoing them (about half of all steps, over all single-variable
+#   queries).
+#
+# Rescaling is planned, not measured. An entry of a table the plan builds is a sum, over S
+# configurations of the variables summed out so far, of products of scaled factor entries, each in
+# [exp(-r_f), 1]: so every entry lies in [exp(-sum_f r_f), S], over the factors f it was built from,
+# and the plan carries such bounds [lo, hi] (in logs) for every table. A step multiplies its inputs'
+# entries, so its own bounds are the sums of theirs (plus log S for the variable it sums out). While
+# they stay within exp(+-680) nothing can overflow, underflow or reach the subnormals (below
+# exp(-708)). Where a result's bounds drift off centre (|lo + hi| / 2 above 64), the plan
+# multiplies it by a power of two (exact in floating point) that brings them back to about [-w/2,
+# w/2], so the bounds grow only with the width w = hi - lo of what a table was built from: sum_f r_f
+# plus log S, under 150 for the 8 x 8 Ising grid. A query whose bounds still leave the range (or a
+# model with zeros, r_f = inf) is answered by the plain path, which rescales and checks every step.
+
+#: |log| of the largest and smallest entries a planned table may hold (exp(680) ~ 1e295).
+SAFE_LOG_RANGE = 680.0
+#: How far off centre (in logs) a planned table's bounds may drift before the plan rescales it.
+SAFE_LOG_DRIFT = 64.0
+#: Most entries an EliminationCache keeps of a model's own forward pass (2^22 doubles = 32 MiB).
+SHARED_PASS_ENTRIES = 1 << 22
+#: Most plans (queries) and orders (sets of observed variables) one cache keeps; and most models
+#: given as lists of factors whose caches are kept.
+MAX_PLANS = 1024
+MAX_ORDERS = 64
+MAX_CACHED_MODELS = 8
+
+
+_LOG2 = math.log(2.0)
+
+
+class _Step(NamedTuple):
+    spec: str  # einsum subscripts
+    inputs: tuple[int, ...]  # slots read: the initial tables, then each earlier step's result
+    shift: int  # multiply the result by 2^-shift
+
+
+class _Plan(NamedTuple):
+    """The steps that answer one query, the last building the query's table; the first ``shared``
+    are also the first steps of the model's own forward pass."""
+
+    steps: tuple[_Step, ...]
+    safe: bool  # every bound within the safe range: the plan may run unchecked
+    entries: int  # entries of the tables its steps build
+    shared: int = 0
+
+
+def _plan(
+    scopes: Sequence[tuple[Variable, ...]],
+    ranges: Sequence[float],
+    order: Sequence[Variable],
+    query: tuple[Variable, ...],
+    card: Mapping[Variable, int],
+) -> _Plan:
+    """The plan that sums ``order`` out of tables over ``scopes`` (log ranges ``ranges``) and
+    keeps ``query``: :func:`_eliminate`'s bookkeeping, done once and symbolically."""
+    slot_vars = list(scopes)
+    bounds = [(-r, 0.0) for r in ranges]  # log of the smallest and of the largest possible entry
+    live = dict.fromkeys(range(len(slot_vars)))
+    holding: dict[Variable, list[int]] = {}
+    for k, vs in enumerate(slot_vars):
+        for u in vs:
+            holding.setdefault(u, []).append(k)
+    steps: list[_Step] = []
+    safe, entries = True, 0
+
+    def step(ids: list[int], out: tuple[Variable, ...], log_summed: float) -> None:
+        nonlocal safe, entries
+        letters = dict(
+            zip(
+                _check_join([slot_vars[k] for k in ids], out, card),
+                string.ascii_letters,
+                strict=False,
+            )
+        )
+        spec = ",".join("".join(letters[u] for u in slot_vars[k]) for k in ids)
+        spec += "->" + "".join(letters[u] for u in out)
+        lo = sum(bounds[k][0] for k in ids)
+        hi = sum(bounds[k][1] for k in ids) + log_summed
+        safe = safe and -SAFE_LOG_RANGE <= lo and hi <= SAFE_LOG_RANGE
+        shift = 0
+        if safe and abs(lo + hi) / 2 > SAFE_LOG_DRIFT:  # recentre: multiply by 2^-shift
+            shift = round((lo + hi) / 2 / _LOG2)
+            lo, hi = lo - shift * _LOG2, hi - shift * _LOG2
+        steps.append(_Step(spec, tuple(ids), shift))
+        slot_vars.append(out)
+        bounds.append((lo, hi))
+        entries += math.prod(card[u] for u in out)
+
+    for v in order:
+        ids = sorted(holding.pop(v, ()))
+        if not ids:
+            continue
+        for k in ids:
+            del live[k]
+            for u in slot_vars[k]:
+                if u != v:
+                    holding[u].remove(k)
+        rest = tuple(dict.fromkeys(u for k in ids for u in slot_vars[k] if u != v))
+        step(ids, rest, math.log(card[v]))
+        live[len(slot_vars) - 1] = None
+        for u in rest:
+            holding[u].append(len(slot_vars) - 1)
+    step(list(live), query, 0.0)  # the product of what is left, over the query
+    return _Plan(tuple(steps), safe, entries)
+
+
+def _run(steps: Sequence[_Step], slots: list[np.ndarray]) -> float:
+    """Run ``steps``, appending each result to ``slots`` (which holds what they read); returns
+    the log of the factor the rescaling steps took out."""
+    log_scale = 0.0
+    for spec, inputs, shift in steps:
+        out = np.einsum(spec, *[slots[k] for k in inputs])
+        if shift:  # not in place: an einsum that sums nothing may return a view of its input
+            out = out * 2.0**-shift
+            log_scale += shift * _LOG2
+        slots.append(out)
+    return log_scale
+
+
+class EliminationCache:
+    """What exact queries on one model share: structure, orders, plans and a forward pass.
+
+    A cache belongs to one tuple of factors, which cannot change (a Factor's table is read-only, a
+    GibbsDistribution's factors are a tuple), so nothing in it goes stale: another set of factors
+    gets another cache (:func:`_cache_of`). It keeps no reference to the factors themselves (each
+    call passes them), so a model given as a list is freed as soon as its factors are.
+    """
+
+    def __init__(self, factors: Sequence[Factor]) -> None:
+        self.card = cardinalities(factors)
+        self.names = state_names(factors)
+        self.scopes = [f.variables for f in factors]
+        self.ranges = [_log_range(f.values) for f in factors]
+        self._orders: dict[frozenset, list[Variable]] = {}
+        self._plans: dict[tuple, _Plan] = {}
+        # The model's own pass for one evidence: (evidence, its plan, initial tables + messages).
+        self._pass: tuple[frozenset, _Plan, list[np.ndarray]] | None = None
+
+    def order(
+        self,
+        factors: Sequence[Factor],
+        evidence: Iterable[Variable] = (),
+        find: Callable[[list[Variable], list[Variable]], list[Variable]] | None = None,
+    ) -> list[Variable]:
+        """The order over the variables not in ``evidence``, found once per set of them by
+        ``find(free, observed)`` (default: :func:`elimination_order` of ``factors``)."""
+        observed = frozenset(evidence)
+        found = self._orders.get(observed)
+        if found is None:
+            free = [v for v in self.card if v not in observed]
+            if find is None:
+                found = elimination_order(factors, free, exclude=observed)
+            else:
+                found = list(find(free, [v for v in self.card if v in observed]))
+            _put(self._orders, observed, found, MAX_ORDERS)
+        return found
+
+    def plan(
+        self,
+        query: tuple[Variable, ...],
+        observed: frozenset,
+        order: Sequence[Variable],
+        own: Sequence[Variable],
+    ) -> _Plan:
+        """The plan that sums ``order`` out given the ``observed`` variables, keeping ``query``,
+        sharing its first steps with the plan of the model's own ``own`` order."""
+        key = (query, observed, tuple(order))
+        found = self._plans.get(key)
+        if found is None:
+            scopes = [tuple(u for u in vs if u not in observed) for vs in self.scopes]
+            found = _plan(scopes, self.ranges, order, query, self.card)
+            if query or tuple(order) != tuple(own):
+                mine = self.plan((), observed, own, own).steps
+                shared = 0
+                while shared < len(found.steps) and shared < len(mine) - 1:
+                    if found.steps[shared] != mine[shared]:  # the same step on the same slots
+                        break
+                    shared += 1
+                found = found._replace(shared=shared)
+            _put(self._plans, key, found, MAX_PLANS)
+        return found
+
+    def query(
+        self,
+        factors: Sequence[Factor],
+        query: tuple[Variable, ...],
+        evidence: Mapping[Variable, int],
+        order: Sequence[Variable],
+        own: Sequence[Variable],
+    ) -> np.ndarray | None:
+        """The unnormalised table over ``query`` (axes in that order) that summing ``order`` out
+        leaves, or None where the plan is not safe to run unchecked."""
+        observed = frozenset(evidence)
+        plan = self.plan(query, observed, order, own)
+        if not plan.safe:
+            return None
+        slots = self._shared(factors, evidence, observed, own, plan.shared)
+        _run(plan.steps[plan.shared :], slots)
+        return slots[-1]
+
+    def _shared(
+        self,
+        factors: Sequence[Factor],
+        evidence: Mapping[Variable, int],
+        observed: frozenset,
+        own: Sequence[Variable],
+        k: int,
+    ) -> list[np.ndarray]:
+        """A new list of the initial tables and the first ``k`` results of the model's own pass."""
+        key = frozenset(evidence.items())
+        if self._pass is None or self._pass[0] != key:
+            initial = [t.values for t in _tables(factors, evidence)]
+            self._pass = (key, self.plan((), observed, own, own), initial)
+        _, mine, slots = self._pass
+        n = len(self.scopes) + k
+        done = len(slots) - len(self.scopes)
+        if done < k:
+            if mine.entries > SHARED_PASS_ENTRIES:  # too large to keep: run it for this query only
+                slots = slots[: len(self.scopes)]
+                done = 0
+            _run(mine.steps[done:k], slots)
+        return slots[:n]
+
+
+def _log_range(values: np.ndarray) -> float:
+    """log(max / min) of a table's entries; inf where one is zero."""
+    low = float(values.min())
+    return math.log(float(values.max()) / low) if low > 0 else math.inf
+
+
+def _put(store: dict, key: Any, value: Any, limit: int) -> None:
+    """``store[key] = value``, first dropping the oldest entry if ``store`` holds ``limit``."""
+    if len(store) >= limit:
+        store.pop(next(iter(store)))
+    store[key] = value
+
+
+#: Caches of models given as lists of factors, by the factors' ids; each entry also holds weak
+#: references to those factors, which drop it as soon as one of them is freed (before its id can be
+#: reused by a new factor, so an id never finds another factor's cache).
+_CACHES: dict[tuple[int, ...], tuple[tuple[weakref.ref, ...], EliminationCache]] = {}
+
+
+def _cache_of(model: Any, factors: Sequence[Factor]) -> EliminationCache:
+    """The EliminationCache of a model: a GibbsDistribution's own, else one kept for the list."""
+    own = getattr(model, "_elimination_cache", None)
+    if isinstance(own, EliminationCache):
+        return own
+    key = tuple(map(id, factors))
+    found = _CACHES.get(key)
+    if (
+        found is not None
+    ):  # the same ids, all alive (a freed factor's entry is gone): the same factors
+        return found[1]
+    cache = EliminationCache(factors)
+
+    def forget(_: weakref.ref, key: tuple[int, ...] = key) -> None:
+        _CACHES.pop(key, None)
+
+    _put(_CACHES, key, (tuple(weakref.ref(f, forget) for f in factors), cache), MAX_CACHED_MODELS)
+    return cache
 
 
 def forward_sample(
@@ -521,6 +873,7 @@ def all_marginals(
     factors: Iterable[Factor],
     evidence: Mapping[Variable, int] | None = None,
     order: Sequence[Variable] | None = None,
+    variables: Iterable[Variable] | None = None,
 ) -> dict[Variable, Factor]:
     """P(x_i | e) for every free variable i at once: variable elimination run forwards and backwards.
 
@@ -535,17 +888,32 @@ def all_marginals(
     (the sum-product calibration of a clique tree). Each marginal costs one small table sum instead
     of a whole elimination: about three eliminations' work for all n marginals, instead of n.
 
+    ``order`` defaults to the model's own (as :func:`variable_elimination`'s). ``variables``, if
+    given, are the ones to return (in that order; none may be evidence): the batch form of asking
+    :func:`variable_elimination` for one variable at a time.
+
     >>> from pgm.examples import mutually_assured_destruction
     >>> m = all_marginals(mutually_assured_destruction().factors)
     >>> [round(float(m[v].values[1]), 6) for v in "ABC"]
     [0.996238, 0.997001, 0.983995]
     """
-    factors = factors_of(factors, "all_marginals")
-    card = cardinalities(factors)
-    evidence = check_evidence(evidence, card, state_names(factors))
+    model = factors
+    factors = factors_of(model, "all_marginals")
+    cache = _cache_of(model, factors)
+    card, names = cache.card, cache.names
+    evidence = check_evidence(evidence, card, names)
+    if variables is not None:
+        variables = as_variables(variables, card)
+        for v in variables:
+            if v not in card:
+                raise ValueError(f"all_marginals: variable {v!r} is in no factor")
+            if v in evidence:
+                raise ValueError(f"all_marginals: variable {v!r} is also given as evidence")
+    if order is None:
+        order = _own_order(cache, model, factors, evidence)
     beliefs, _ = _two_pass(factors, card, evidence, order, _combine, "all_marginals")
-    names = state_names(factors)
-    return {v: _normalised(b, card, evidence, "all_marginals", names) for v, b in beliefs.items()}
+    wanted = beliefs if variables is None else variables
+    return {v: _normalised(beliefs[v], card, evidence, "all_marginals", names) for v in wanted}
 
 
 Combine = Callable[[Sequence[_Table], tuple[Variable, ...], Mapping[Variable, int]], _Table]
