@@ -17,7 +17,7 @@ import numpy as np
 
 import pgm
 from book.common import Checks, cli_args, runs_dir
-from flocking.render import start_recording
+from flocking.render import Plot, figure_blueprint, log_description, series_colour, start_recording
 from pgm.examples import FIGURE_2_2, FIGURE_2_3
 from pgm.inference.gibbs_sampling import checkerboard_sweep
 
@@ -232,6 +232,125 @@ def _to_image(p: np.ndarray) -> np.ndarray:
     return np.round(255 * np.asarray(p, dtype=np.float64)).astype(np.uint8)
 
 
+# Figure 2.4's panel: each image's place (column, row) in a 3 x 2 grid and its title, input first
+PIXEL_PANELS = {
+    "noisy": ((0, 0), "noisy input (15% of pixels flipped)"),
+    "sample": ((1, 0), "Gibbs sample, chain 1 (this sweep)"),
+    "estimate": ((2, 0), "running estimate of P(x_i = 1)"),
+    "exact": ((0, 1), "exact P(x_i = 1 | noisy) (elimination)"),
+    "clean": ((1, 1), "clean image (the truth)"),
+}
+ISING_PANELS = {
+    "sample": ((0, 0), "Gibbs sample, chain 1"),
+    "estimate": ((1, 0), "running estimate of P(x_i = 1)"),
+    "exact": ((2, 0), "exact P(x_i = 1)"),
+}
+GAP = 0.25  # of an image's width, between panels
+MODEL_COLOURS = {"ising": series_colour(0), "pixel": series_colour(1)}
+
+
+def _panel_offsets(panels: dict, shape: tuple[int, int]) -> dict[str, tuple[float, float]]:
+    """Top-left corner of each image in a grid of ``shape = (rows, cols)`` pixel images."""
+    h, w = shape
+    step_x, step_y = w * (1 + GAP), h + max(6.0, 0.5 * h)
+    return {name: (col * step_x, row * step_y) for name, ((col, row), _) in panels.items()}
+
+
+def _log_panel_frames(rec, root: str, panels: dict, shape: tuple[int, int]) -> None:
+    """Place each image of a panel grid (a static transform) and title it above its top edge."""
+    import rerun as rr
+
+    h, w = shape
+    for name, (x, y) in _panel_offsets(panels, shape).items():
+        rec.log(f"{root}/{name}", rr.Transform3D(translation=[x, y, 0.0]), static=True)
+        rec.log(
+            f"{root}/{name}/title",
+            rr.Points2D(
+                [[w / 2, -max(2.6, 0.22 * h)]],
+                radii=0.0,
+                colors=(220, 220, 220),
+                labels=[panels[name][1]],
+                show_labels=True,
+            ),
+            static=True,
+        )
+
+
+def _log_scale_bar(rec, path: str, x: float, y: float, width: float, height: float) -> None:
+    """A grey-scale key: black = 0 to white = 1, the probability every image shows."""
+    import rerun as rr
+
+    ramp = np.tile(np.linspace(0, 255, 64).astype(np.uint8), (4, 1))
+    rec.log(
+        path,
+        rr.Transform3D(translation=[x, y, 0.0], scale=[width / 64, height / 4, 1.0]),
+        rr.Image(ramp),
+        static=True,
+    )
+    rec.log(
+        f"{path}_ticks",
+        rr.Points2D(
+            [[x + f * width, y + height + 0.3] for f in (0.0, 0.5, 1.0)]
+            + [[x + width / 2, y - 2.6]],
+            radii=0.0,
+            colors=(220, 220, 220),
+            labels=["0", "0.5", "1", "grey level = P(x_i = 1) (samples: 0 or 1)"],
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
+def _log_graph(rec, path: str) -> None:
+    """Figure 2.1: the Markov network of Example 2.1, the triangle A - B - C (edges: at war)."""
+    import rerun as rr
+
+    graph = pgm.mutually_assured_destruction().markov_network()
+    where = {"A": (0.0, -0.9), "B": (-1.0, 0.8), "C": (1.0, 0.8)}
+    nodes = sorted(graph.vertices)
+    rec.log(
+        f"{path}/edges",
+        rr.LineStrips2D(
+            [[where[a], where[b]] for a, b in graph.edges],
+            colors=(200, 200, 200),
+            radii=rr.Radius.ui_points(2.0),
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{path}/nodes",
+        rr.Points2D([where[v] for v in nodes], radii=0.22, colors=series_colour(4)),
+        static=True,
+    )
+    rec.log(
+        f"{path}/names",
+        rr.Points2D(
+            [(x, y + 0.26) for x, y in (where[v] for v in nodes)],
+            radii=0.0,
+            colors=(230, 230, 230),
+            labels=[f"country {v}" for v in nodes],
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
+DESCRIPTION = """# Chapter 2: Gibbs sampling on two Markov random fields
+
+**Figure 2.1** (top left): the Markov network of Example 2.1, the triangle A - B - C; an edge means
+the two countries are at war (pgm's `markov_network()` of the factors of Figure 2.2).
+
+**Figure 2.4** (bottom): the report's pixel MRF, here a 40 x 12 binary image denoised by Gibbs
+sampling. Read it in order: the **noisy input**, a **sample** of the chain at this sweep, the
+**running estimate** of each pixel's marginal, the **exact** posterior marginals and the
+**clean** image. Grey level = P(x_i = 1) (scale bar).
+
+Top middle: the same on a 12 x 12 Ising grid. Top right: the largest error of the running
+estimate against the exact marginals, per sweep (one colour per model). Scrub `sweep` in the
+time panel to watch the estimate converge.
+"""
+
+
 def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dict[str, float]:
     """Gibbs sampling on an Ising grid and the pixel MRF, written to a Rerun recording.
 
@@ -246,27 +365,58 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
         "ising": pgm.ising_grid(12, 12, coupling=0.35, field=0.05),
         "pixel": pgm.denoising_mrf(noisy, coupling=0.6, flip=0.15),
     }
-
-    def images(name: str) -> list:
-        names = ["sample", "estimate", "exact"] + (["clean", "noisy"] if name == "pixel" else [])
-        return [rrb.Spatial2DView(origin=f"{name}/{n}", name=f"{name}: {n}") for n in names]
-
-    blueprint = rrb.Blueprint(
+    h, w = clean.shape
+    error_plot = Plot(
+        "errors",
+        x_range=(0, max(sweeps - 1, 1)),
+        y_range=(0.0, 1.0),
+        x_label="Gibbs sweep (16 chains)",
+        y_label="max_i |P_est(x_i = 1) - P(x_i = 1)|",
+        width=4.0,
+        height=2.6,
+        legend_width=1.3,
+    )
+    pixel_w, pixel_h = 3 * w * (1 + GAP), 2 * (h + 6.0)
+    blueprint = figure_blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                *images("ising"), rrb.TimeSeriesView(origin="ising/error", name="ising: max error")
+                rrb.Spatial2DView(
+                    origin="/figure_2_1",
+                    name="Figure 2.1: Markov network",
+                    visual_bounds=rrb.VisualBounds2D(x_range=[-1.6, 1.6], y_range=[-1.5, 1.5]),
+                ),
+                rrb.Spatial2DView(
+                    origin="/ising",
+                    name="Ising grid 12 x 12 (J = 0.35, h = 0.05)",
+                    visual_bounds=rrb.VisualBounds2D(x_range=[-2, 3 * 12 * 1.25], y_range=[-6, 16]),
+                ),
+                rrb.Spatial2DView(
+                    origin="/errors",
+                    name="max marginal error per sweep",
+                    visual_bounds=error_plot.bounds(),
+                ),
+                column_shares=[1, 2, 2],
             ),
-            rrb.Horizontal(
-                *images("pixel"), rrb.TimeSeriesView(origin="pixel/error", name="pixel: max error")
+            rrb.Spatial2DView(
+                origin="/pixel",
+                name="Figure 2.4: the pixel MRF, denoised by Gibbs sampling",
+                visual_bounds=rrb.VisualBounds2D(x_range=[-2, pixel_w], y_range=[-6, pixel_h + 2]),
             ),
+            row_shares=[2, 3],
         ),
-        rrb.BlueprintPanel(state="collapsed"),
-        rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed"),
+        timeline="sweep",
+        main_share=4.0,
     )
     rec = start_recording("gibbs_marl_chapter2", path, blueprint)
-    rec.log("pixel/clean", rr.Image(_to_image(clean)), static=True)
-    rec.log("pixel/noisy", rr.Image(_to_image(noisy)), static=True)
+    log_description(rec, DESCRIPTION)
+    _log_graph(rec, "figure_2_1")
+    _log_panel_frames(rec, "pixel", PIXEL_PANELS, clean.shape)
+    _log_panel_frames(rec, "ising", ISING_PANELS, models["ising"].shape)
+    x, y = _panel_offsets(PIXEL_PANELS, clean.shape)["clean"]
+    _log_scale_bar(rec, "pixel/scale", x + w * (1 + GAP), y + h / 2 - 1.5, w, 3.0)
+    rec.log("pixel/clean/image", rr.Image(_to_image(clean)), static=True)
+    rec.log("pixel/noisy/image", rr.Image(_to_image(noisy)), static=True)
+    error_plot.log_axes(rec)
     rng = np.random.default_rng(seed)
     final = {}
     for name, model in models.items():
@@ -274,8 +424,7 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
         p_exact = np.array(
             [[exact[r, c].values[1] for c in range(model.shape[1])] for r in range(model.shape[0])]
         )
-        rec.log(f"{name}/exact", rr.Image(_to_image(p_exact)), static=True)
-        rec.log(f"{name}/error", rr.SeriesLines(names="max |P_est - P_exact|"), static=True)
+        rec.log(f"{name}/exact/image", rr.Image(_to_image(p_exact)), static=True)
         state = rng.integers(0, 2, size=(chains, *model.shape))
         total = np.zeros(model.shape)
         errors = []
@@ -285,12 +434,11 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
             estimate = total / (sweep + 1)
             errors.append(float(np.abs(estimate - p_exact).max()))
             rec.set_time("sweep", sequence=sweep)
-            rec.log(f"{name}/sample", rr.Image(_to_image(state[0])))
-            rec.log(f"{name}/estimate", rr.Image(_to_image(estimate)))
-        rec.send_columns(
-            f"{name}/error",
-            indexes=[rr.TimeColumn("sweep", sequence=np.arange(sweeps))],
-            columns=rr.Scalars.columns(scalars=np.array(errors)),
+            rec.log(f"{name}/sample/image", rr.Image(_to_image(state[0])))
+            rec.log(f"{name}/estimate/image", rr.Image(_to_image(estimate)))
+        label = "Ising grid" if name == "ising" else "pixel MRF"
+        error_plot.log_line(
+            rec, name, np.arange(sweeps), np.array(errors), MODEL_COLOURS[name], label
         )
         final[name] = errors[-1]
         final[f"{name}_first"] = errors[0]
@@ -298,6 +446,7 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
             final["noisy_accuracy"] = float((noisy == clean).mean())
             final["denoised_accuracy"] = float(((estimate > 0.5) == clean).mean())
             final["exact_accuracy"] = float(((p_exact > 0.5) == clean).mean())
+    error_plot.log_legend(rec)
     rec.flush()
     rec.disconnect()
     return final

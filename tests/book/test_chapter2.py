@@ -22,11 +22,16 @@ def test_chapter2_checks_errata_and_recording(tmp_path, capsys):
     assert book.agree >= 14
     rows = recording_rows(out)
     for model in ("ising", "pixel"):
-        assert rows[f"/{model}/sample"] == 40
-        assert rows[f"/{model}/estimate"] == 40
-        assert rows[f"/{model}/error"] >= 40  # 40 scalars (+ the static series style)
-        assert rows[f"/{model}/exact"] == 1
-    assert rows["/pixel/clean"] == 1 and rows["/pixel/noisy"] == 1
+        assert rows[f"/{model}/sample/image"] == 40
+        assert rows[f"/{model}/estimate/image"] == 40
+        assert rows[f"/{model}/exact/image"] == 1
+        assert rows[f"/errors/series/{model}"] == 1  # the error curve: one static strip
+        for panel in ("sample", "estimate", "exact"):
+            assert rows[f"/{model}/{panel}/title"] == 1  # every image is titled
+    assert rows["/pixel/clean/image"] == 1 and rows["/pixel/noisy/image"] == 1
+    assert rows["/pixel/scale"] == 1 and rows["/description"] == 1
+    # Figure 2.1: three countries, three wars
+    assert rows["/figure_2_1/nodes"] == 1 and rows["/figure_2_1/edges"] == 1
 
 
 def test_sampling_error_falls_towards_the_exact_marginals(tmp_path):
