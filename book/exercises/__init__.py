@@ -163,6 +163,24 @@ EXERCISES: dict[str, Exercise] = _register(
         "Example 4.1's observation o_i = (o_up, o_down, o_left, o_right) from the global state, "
         "checked against the environment step by step.",
     ),
+    Exercise(
+        "5.1",
+        "A new energy term in the Gibbs reward",
+        5,
+        "ex5_1_heading_energy",
+        "ch5:heading_energy",
+        "Add a heading energy psi_h to GibbsReward through RewardScheme.terms and see what it "
+        "does to r_i = exp(-E_i) (Section 5.2.4).",
+    ),
+    Exercise(
+        "5.2",
+        "E_p against its approximation (Proposition 5.2)",
+        5,
+        "ex5_2_pairwise_energies",
+        "ch5:pairwise_energies",
+        "The normalised pairwise energy (5.1) and the approximate one from the pairwise energy "
+        "matrix, and a flock where both reach -c_p1 |V|.",
+    ),
 )
 
 

@@ -148,14 +148,20 @@ def call(module: ModuleType, name: str, *args: Any, **kwargs: Any) -> Any:
             f"{module_path(module)} has no function {name}(...), which the check calls",
             hint="keep the function names of the starter",
         )
+    return guard(module, name, fn, *args, **kwargs)
+
+
+def guard(module: ModuleType, label: str, fn: Callable, *args: Any, **kwargs: Any) -> Any:
+    """``fn(*args, **kwargs)`` where ``fn`` runs the student's code (a method, a rollout that
+    calls it): NotImplementedError becomes NotStarted, any other exception one StudentError line."""
     try:
         return fn(*args, **kwargs)
     except NotImplementedError as err:
-        raise NotStarted(module_path(module), _raising_function(err, module) or name) from None
+        raise NotStarted(module_path(module), _raising_function(err, module) or label) from None
     except CheckFailure:
         raise
     except Exception as err:  # noqa: BLE001 - every error in student code becomes one line
-        raise StudentError(err, getattr(module, "__file__", "") or "", name) from None
+        raise StudentError(err, getattr(module, "__file__", "") or "", label) from None
 
 
 def as_array(what: str, got: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:

@@ -3,6 +3,7 @@ planted wrong answers get "expected ... got ..." naming the value, and the comma
 
 from __future__ import annotations
 
+import dataclasses
 import re
 import types
 from pathlib import Path
@@ -14,6 +15,7 @@ import pgm
 import rl
 from book.exercises import EXERCISES, load, run_check, run_module
 from book.exercises.__main__ import main
+from flocking.rewards import GibbsReward
 
 ROOT = Path(__file__).resolve().parents[2]
 IDS = list(EXERCISES)
@@ -207,6 +209,51 @@ def test_4_3_up_and_down_swapped():
         "for robot_1, looking up: expected " in msg or "for robot_2, looking up: expected " in msg
     )
     assert "hint: x is the column and y the row" in msg
+
+
+# ---------------------------------------------------------------- planted wrong answers, Ch 5
+
+
+def test_5_1_heading_away_from_the_target_is_named():
+    ref = load(EXERCISES["5.1"], solution=True)
+
+    class HeadingReward(ref.HeadingReward):
+        def terms(self, inputs):
+            flipped = dataclasses.replace(inputs, velocities=-inputs.velocities)
+            terms = super().terms(flipped)  # psi_h of the opposite heading
+            terms.update({k: v for k, v in GibbsReward.terms(self, inputs).items()})
+            return terms
+
+    msg = _planted("5.1", HeadingReward=HeadingReward)
+    assert msg.startswith("terms['psi_h'] at step 1[env 0, robot 0]: expected ")
+    assert "hint: psi_h = c_h (1 - cos)" in msg
+
+
+def test_5_1_dropping_the_reports_terms_is_named():
+    ref = load(EXERCISES["5.1"], solution=True)
+
+    class HeadingReward(ref.HeadingReward):
+        def terms(self, inputs):
+            return {"psi_h": super().terms(inputs)["psi_h"]}
+
+    msg = _planted("5.1", HeadingReward=HeadingReward)
+    assert msg.startswith("HeadingReward.terms lost the report's term 'psi_")
+
+
+def test_5_2_energy_without_the_factor_v_and_a_wrong_flock():
+    ref = load(EXERCISES["5.2"], solution=True)
+    msg = _planted(
+        "5.2",
+        normalised_pairwise_energy=lambda psi, n: (
+            ref.normalised_pairwise_energy(psi, n) / psi.shape[-1]
+        ),
+    )
+    assert msg.startswith("normalised_pairwise_energy[flock 0 (random flock, |E| = ")
+    msg = _planted(
+        "5.2", minimum_flock=lambda: (0.5 / 0.6 * ref.minimum_flock()[0], ref.minimum_flock()[1])
+    )
+    assert msg.startswith("E_p of minimum_flock() (flocking.energies): expected -0.09, got ")
+    assert "Proposition 5.2: every pair at d_r = 0.6" in msg
 
 
 # ---------------------------------------------------------------- errors in student code
