@@ -56,8 +56,8 @@ def test_starter_and_solution_files(exercise_id):
     assert "TODO(student)" in starter and "raise NotImplementedError" in starter
     assert "TODO(student)" not in solution and "NotImplementedError" not in solution
     # the starter is the solution with gaps: every function of the solution is in the starter
-    defs = re.findall(r"^def (\w+)", solution, flags=re.M)
-    assert defs and defs == re.findall(r"^def (\w+)", starter, flags=re.M)
+    defs = re.findall(r"^(?:def|class) (\w+)", solution, flags=re.M)
+    assert defs and defs == re.findall(r"^(?:def|class) (\w+)", starter, flags=re.M)
 
 
 def _planted(exercise_id: str, **functions) -> str:
