@@ -19,11 +19,11 @@ import torch
 
 import rl
 from book.common import Checks, runs_dir
-from flocking.render import start_recording
+from flocking.render import Plot, figure_blueprint, log_description, series_colour, start_recording
 from rl.envs import TreasureHuntEnv
 from rl.treasure_hunt import DIAMOND, l1_distance
 
-ARROW = {"up": (0.0, -0.35), "down": (0.0, 0.35), "left": (-0.35, 0.0), "right": (0.35, 0.0)}
+ARROW = {"up": (0.0, -0.25), "down": (0.0, 0.25), "left": (-0.25, 0.0), "right": (0.25, 0.0)}
 
 
 def monte_carlo(env: TreasureHuntEnv, policy: np.ndarray, n: int, seed: int) -> tuple[float, float]:
@@ -76,17 +76,56 @@ def _colors(values: np.ndarray) -> np.ndarray:
     )
 
 
-def log_grid(rec, path: str, mdp: rl.TabularMDP, v: np.ndarray, policy: np.ndarray | None) -> None:
-    """One panel of Figure 3.3: the 2 x 2 grid, each cell labelled with its value."""
+PANEL_STEP = 2.6  # Figure 3.3's grids side by side: each 2 x 2 grid spans x in [0.5, 2.5]
+NAMES = {(1, 1): "start", (1, 2): "pit", (2, 1): "", (2, 2): "diamond"}
+
+
+def log_grid(
+    rec, path: str, mdp: rl.TabularMDP, v: np.ndarray, policy: np.ndarray | None, title: str = ""
+) -> None:
+    """One panel of Figure 3.3: the 2 x 2 grid, each cell filled by its value and labelled with
+    it inside the cell, the panel titled above the grid and, with a policy, its greedy arrows."""
     import rerun as rr
 
     centers = np.array([[c, r] for r, c in mdp.states], dtype=float)
-    names = {(1, 1): "start", (1, 2): "pit", (2, 1): "", (2, 2): "diamond"}
-    labels = [f"{s} {names[s]}\nv = {x:.4g}" for s, x in zip(mdp.states, v, strict=True)]
+    colours = _colors(v)
+    fill = np.zeros((2, 2, 3), np.uint8)  # the cells filled, dimmed so the labels read on them
+    for (r, c), colour in zip(mdp.states, colours, strict=True):
+        fill[r - 1, c - 1] = (0.45 * colour[:3]).astype(np.uint8)
+    rec.log(
+        f"{path}/fill",
+        rr.Transform3D(translation=[0.5, 0.5, 0.0]),
+        rr.Image(fill),
+        static=True,
+    )
     rec.log(
         f"{path}/cells",
         rr.Boxes2D(
-            centers=centers, half_sizes=[[0.48, 0.48]] * len(v), colors=_colors(v), labels=labels
+            centers=centers,
+            half_sizes=[[0.48, 0.48]] * len(v),
+            colors=colours,
+            radii=rr.Radius.ui_points(2.0),
+        ),
+        static=True,
+    )
+    # a label is drawn centred under its point: the cell's name, then its value, in the cell
+    names = [f"{s} {NAMES[s]}".strip() for s in mdp.states]
+    values = [f"v = {x:.4g}" for x in v]
+    rec.log(
+        f"{path}/labels",
+        rr.Points2D(
+            np.concatenate([centers - [0.0, 0.32], centers - [0.0, 0.1]]),
+            radii=0.0,
+            colors=(240, 240, 240),
+            labels=names + values,
+            show_labels=True,
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{path}/title",
+        rr.Points2D(
+            [[1.5, 0.12]], radii=0.0, colors=(240, 240, 240), labels=[title], show_labels=True
         ),
         static=True,
     )
@@ -97,10 +136,10 @@ def log_grid(rec, path: str, mdp: rl.TabularMDP, v: np.ndarray, policy: np.ndarr
         rec.log(
             f"{path}/policy",
             rr.Arrows2D(
-                origins=centers[live],
+                origins=centers[live] + [0.0, 0.22],
                 vectors=np.array([ARROW[a] for a in acts])[live],
-                colors=[[30, 30, 30, 255]],
-                labels=[a for a, keep in zip(acts, live, strict=True) if keep],
+                colors=[[255, 255, 255, 255]],
+                radii=rr.Radius.ui_points(3.0),
             ),
             static=True,
         )
@@ -170,53 +209,119 @@ def training_section(book: Checks, cartpole_steps: int = 20_000) -> dict:
     return curves
 
 
+CURVE_COLOURS = {"reinforce": series_colour(0), "baseline": series_colour(1)}
+CURVE_LABELS = {"reinforce": "REINFORCE (Alg. 1)", "baseline": "with baseline (Alg. 2)"}
+
+
 def write_recording(
     path: Path, panels: dict, history: np.ndarray, states: list, curves: dict | None = None
 ) -> Path:
-    import rerun as rr
+    """``runs/chapter3.rrd``: Figure 3.3's three grids in one view, value iteration's sweeps and
+    the REINFORCE learning curves as static titled plots (so every panel shows on any timeline),
+    one colour per algorithm in both training plots, and the description panel."""
     import rerun.blueprint as rrb
 
-    bounds = rrb.VisualBounds2D(x_range=[0.4, 2.6], y_range=[0.4, 2.6])
-    views = [
-        rrb.Spatial2DView(origin=f"/figure_3_3/{name}", name=title, visual_bounds=bounds)
-        for name, (title, *_rest) in panels.items()
-    ]
-    blueprint = rrb.Blueprint(
+    n = len(panels)
+    k = np.arange(len(history))
+    vi_plot = Plot(
+        "value_iteration",
+        x_range=(0, len(history) - 1),
+        y_range=(float(history.min()) - 0.5, float(history.max()) + 0.5),
+        x_label="value-iteration sweep k",
+        y_label="v_k(s)",
+        legend_width=1.2,
+    )
+    training = {}
+    for task, title in (("treasure_hunt", "treasure hunt"), ("cartpole", "CartPole-v1")):
+        runs = {
+            name.split("/")[1]: h for name, h in (curves or {}).items() if name.startswith(task)
+        }
+        if not runs:
+            continue
+        means = {a: h.running_mean(20) for a, h in runs.items()}
+        lo = min(float(m.min()) for m in means.values())
+        hi = max(float(m.max()) for m in means.values())
+        episodes = max(len(m) for m in means.values())
+        plot = Plot(
+            f"training/{task}",
+            x_range=(1, max(episodes, 2)),
+            y_range=(lo - 0.05 * (hi - lo + 1e-9), hi + 0.05 * (hi - lo + 1e-9)),
+            x_label="training episode",
+            y_label=f"{title}: mean return, last 20 episodes",
+            legend_width=1.8,
+        )
+        training[task] = (plot, means)
+    blueprint = figure_blueprint(
         rrb.Vertical(
-            rrb.Horizontal(*views),
-            rrb.TimeSeriesView(origin="/value_iteration", name="value iteration v_k(s)"),
-            rrb.Horizontal(
-                rrb.TimeSeriesView(
-                    origin="/training/treasure_hunt", name="REINFORCE, treasure hunt"
+            rrb.Spatial2DView(
+                origin="/figure_3_3",
+                name="Figure 3.3: treasure-hunt values v(s) (gamma = 1)",
+                visual_bounds=rrb.VisualBounds2D(
+                    x_range=[0.35, 0.65 + PANEL_STEP * (n - 1) + 2], y_range=[-0.15, 2.6]
                 ),
-                rrb.TimeSeriesView(origin="/training/cartpole", name="REINFORCE, CartPole-v1"),
             ),
+            rrb.Horizontal(
+                rrb.Spatial2DView(
+                    origin="/value_iteration",
+                    name="value iteration",
+                    visual_bounds=vi_plot.bounds(),
+                ),
+                *(
+                    rrb.Spatial2DView(
+                        origin=f"/training/{task}",
+                        name=f"REINFORCE, {task.replace('_', ' ')}",
+                        visual_bounds=plot.bounds(),
+                    )
+                    for task, (plot, _) in training.items()
+                ),
+            ),
+            row_shares=[1, 1],
         ),
-        rrb.TimePanel(state="collapsed"),
+        main_share=4.0,
     )
     rec = start_recording("gibbs_marl_chapter3", path, blueprint)
-    for name, (_title, mdp, v, policy) in panels.items():
-        log_grid(rec, f"figure_3_3/{name}", mdp, v, policy)
-    for s, label in enumerate(states):
-        rec.send_columns(
-            f"value_iteration/{label[0]}{label[1]}",
-            indexes=[rr.TimeColumn("sweep", sequence=np.arange(len(history)))],
-            columns=rr.Scalars.columns(scalars=history[:, s]),
+    import rerun as rr
+
+    for i, (name, (title, mdp, v, policy)) in enumerate(panels.items()):
+        rec.log(
+            f"figure_3_3/{name}",
+            rr.Transform3D(translation=[PANEL_STEP * i, 0.0, 0.0]),
+            static=True,
         )
-    for name, h in (curves or {}).items():
-        h.log_to_rerun(rec, f"training/{name}")  # return and mean_return against "episode"
-    rec.log(
-        "description",
-        rr.TextDocument(
-            "Figure 3.3 (report, Example 3.2): values of the treasure hunt under the uniform "
-            "policy (gamma = 1, infinite horizon as in the report, and the 10-step task of "
-            "Example 3.1), and under the optimal policy from policy iteration (arrows).",
-        ),
-        static=True,
-    )
+        log_grid(rec, f"figure_3_3/{name}", mdp, v, policy, title)
+    vi_plot.log_axes(rec)
+    for s, label in enumerate(states):
+        vi_plot.log_line(
+            rec, f"{label[0]}{label[1]}", k, history[:, s], series_colour(4 + s), f"v_k{label}"
+        )
+    vi_plot.log_legend(rec)
+    for _task, (plot, means) in training.items():
+        plot.log_axes(rec)
+        for algorithm, mean in means.items():
+            episodes = np.arange(1, len(mean) + 1)
+            plot.log_line(
+                rec, algorithm, episodes, mean, CURVE_COLOURS[algorithm], CURVE_LABELS[algorithm]
+            )
+        plot.log_legend(rec)
+    log_description(rec, DESCRIPTION)
     rec.flush()
     rec.disconnect()
     return path
+
+
+DESCRIPTION = """# Chapter 3: the treasure hunt
+
+**Figure 3.3** (top, Example 3.2): the value v(s) of each cell of the 2 x 2 grid, green for
+positive and red for negative. Left: the uniform policy with gamma = 1 solved as the report does
+(the infinite-horizon equation 3.1); middle: the same policy on the 10-step task that Example 3.1
+actually poses; right: the optimal policy from policy iteration, its greedy action as an arrow.
+The start is (1,1), the pit (1,2), the diamond (2,2).
+
+Bottom left: value iteration's v_k(s) for each state, sweep by sweep (Section 3.2).
+Bottom middle and right: REINFORCE (Algorithm 1) and REINFORCE with baseline (Algorithm 2),
+the mean return over the last 20 episodes, on the treasure hunt and on CartPole-v1 (Section 3.2.3);
+each algorithm keeps its colour in both plots.
+"""
 
 
 def main(

@@ -207,7 +207,7 @@ class Plot:
         """The view's visual bounds: the box, its tick labels and titles, and the legend."""
         (ox, oy) = self.offset
         return rrb.VisualBounds2D(
-            x_range=[ox - 0.55, ox + self.width + self.legend_width],
+            x_range=[ox - 0.75, ox + self.width + self.legend_width],
             y_range=[oy - self.height - 0.45, oy + 0.55],
         )
 

@@ -1,5 +1,7 @@
 """book/chapter3.py runs, prints the worked examples and writes a readable Rerun recording."""
 
+from rerun.chunk import RrdReader
+
 import book.chapter3 as chapter3
 from book.common import recording_rows
 
@@ -63,8 +65,31 @@ def test_chapter3_prints_checks_and_writes_figure_3_3(tmp_path, capsys):
         assert rows[f"/figure_3_3/{panel}/values"] == 1
     assert rows["/figure_3_3/optimal/policy"] == 1
     assert "/figure_3_3/uniform/policy" not in rows
+    for panel in ("uniform", "uniform_10_steps", "optimal"):
+        assert rows[f"/figure_3_3/{panel}/labels"] == 1 and rows[f"/figure_3_3/{panel}/title"] == 1
+    labels = [
+        row
+        for chunk in RrdReader(str(path)).stream().to_chunks()
+        if str(chunk.entity_path) == "/figure_3_3/uniform/labels"
+        for row in chunk.to_record_batch().column("Points2D:labels").to_pylist()
+    ]
+    assert "v = -9" in labels[0] and "v = -9.5" in labels[0]  # Example 3.2's values, in the cells
+    # value iteration and both learning curves: static plots (seen on any timeline), one strip
+    # per series, v_0 .. v_40 in each value-iteration strip
     for s in ("11", "12", "21", "22"):
-        assert rows[f"/value_iteration/{s}"] == 41  # v_0 .. v_40
+        assert rows[f"/value_iteration/series/{s}"] == 1
+    strips = [
+        row
+        for chunk in RrdReader(str(path)).stream().to_chunks()
+        if str(chunk.entity_path) == "/value_iteration/series/11"
+        for row in chunk.to_record_batch().column("LineStrips2D:strips").to_pylist()
+    ]
+    assert len(strips[0][0]) == 41
+    for task in ("treasure_hunt", "cartpole"):
+        for algorithm in ("reinforce", "baseline"):
+            assert rows[f"/training/{task}/series/{algorithm}"] == 1
+        assert rows[f"/training/{task}/axes/titles"] == 1 and rows[f"/training/{task}/legend"] == 1
+    assert rows["/description"] == 1
 
 
 def test_book_records_through_the_flocking_helper():
