@@ -181,6 +181,24 @@ EXERCISES: dict[str, Exercise] = _register(
         "The normalised pairwise energy (5.1) and the approximate one from the pairwise energy "
         "matrix, and a flock where both reach -c_p1 |V|.",
     ),
+    Exercise(
+        "6.1",
+        "A flock metric of your own: polarisation",
+        6,
+        "ex6_1_polarisation",
+        "ch6:polarisation",
+        "The global order |mean_i v_i/|v_i||, beside flocking order (Def. 6.2), on a Reynolds "
+        "rollout.",
+    ),
+    Exercise(
+        "6.2",
+        "Success rate over time",
+        6,
+        "ex6_2_survival",
+        "ch6:survival",
+        "Definition 6.1 at every step: the fraction of robots that have not collided yet, "
+        "vectorised, on an Olfati-Saber rollout.",
+    ),
 )
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import pgm
 import rl
@@ -22,7 +23,7 @@ IDS = list(EXERCISES)
 
 
 def test_every_chapter_with_code_has_two_to_four_exercises():
-    for chapter in sorted({e.chapter for e in EXERCISES.values()}):
+    for chapter in (2, 3, 4, 5, 6):
         n = sum(e.chapter == chapter for e in EXERCISES.values())
         assert 2 <= n <= 4, (chapter, n)
 
@@ -256,6 +257,26 @@ def test_5_2_energy_without_the_factor_v_and_a_wrong_flock():
     assert "Proposition 5.2: every pair at d_r = 0.6" in msg
 
 
+# ---------------------------------------------------------------- planted wrong answers, Ch 6
+
+
+def test_6_1_mean_velocity_instead_of_mean_heading():
+    def polarisation(velocities, eps=1e-8):
+        return torch.linalg.vector_norm(velocities.mean(dim=-2), dim=-1).mean(dim=-1)
+
+    msg = _planted("6.1", polarisation=polarisation)
+    assert msg.startswith("polarisation of two hand-made episodes[episode 0 (aligned, then one ")
+    assert "hint: average the unit headings v_i / |v_i|" in msg
+
+
+def test_6_2_per_step_rate_instead_of_survival():
+    msg = _planted("6.2", survival_curve=lambda collided: (~collided).float().mean(dim=-1))
+    assert msg.startswith(
+        "survival_curve of random collision flags [4 episodes, 30 steps, 5 robots][episode "
+    )
+    assert "hint: a robot counts as failed from its first collision on" in msg
+
+
 # ---------------------------------------------------------------- errors in student code
 
 
@@ -297,7 +318,7 @@ def test_list_prints_every_exercise(capsys):
     out = capsys.readouterr().out
     for e in EXERCISES.values():
         assert f"  {e.id:4} {e.title}\n       {e.path}\n" in out
-    for chapter in sorted({e.chapter for e in EXERCISES.values()}):
+    for chapter in (2, 3, 4, 5, 6):
         assert f"Chapter {chapter}\n" in out
 
 
