@@ -62,6 +62,12 @@ its kind (or to any already placed body of another kind) is redrawn, round after
 conflicts. The loop runs over rounds, never over agents or environments. Spawn boxes are shrunk by
 the body's radius so every body starts inside the arena.
 
+Two implementations of the same step: the fused one (default, ``World.fused = True``) keeps x and y
+stacked in ``[2, bodies]`` tensors with the targets as extra columns, so one operation moves both
+coordinates and the targets ride along with the robots; the plain one (``_run_substeps`` and
+``_move_target``, on split coordinates) is kept beside it as the reference. Both apply the same
+float operations to every body, and tests (tests/flocking/test_fused.py) require bit-equal results.
+
 Randomness comes only from the ``torch.Generator`` passed in; equal seeds give bit-for-bit equal
 runs on the same device (CPU and CUDA generators produce different streams).
 """
@@ -225,6 +231,9 @@ class World:
         self._eye = torch.eye(N, dtype=torch.bool, device=self.device)
         # True: examine every pair at every substep (the reference the pruned search must equal).
         self.exhaustive = False
+        # True: the fused step on packed tensors (`_run_packed`); False: the plain one it replaces
+        # (`_run_substeps` + `_move_target`), kept as the reference it is tested equal to.
+        self.fused = True
 
     # ------------------------------------------------------------------ spawning
     def _uniform(self, shape: tuple[int, ...], box_x, box_y, radius: float) -> Tensor:
@@ -576,6 +585,18 @@ class World:
             plan, budget = self._plan(within_r & ~self._eye, within_o), D.view(E, 1) + slack / 2
             margin = cfg.arena_half_size - r - budget.view(E, 1, 1)  # can a robot reach a wall?
             walls = bool((p0.abs() >= margin).any())
+        if self.fused:
+            state = self._pack_state(a)
+            out, p, v = self._run_packed(state, plan, budget, walls)
+            if not out.within_budget:
+                plan = self._plan(everything, all_obstacles)
+                out, p, v = self._run_packed(state, plan, None, True)
+            M = E * N
+            self.positions = p[:, :M].T.contiguous().view(E, N, 2)
+            self.velocities = v[:, :M].T.contiguous().view(E, N, 2)
+            self.target_pos = p[:, M + 1 :].T.contiguous()
+            self.target_vel = v[:, M + 1 :].T.contiguous()
+            return Contacts(out.flags(out.robot_hits, E, N), out.flags(out.obstacle_hits, E, N))
         out = self._run_substeps(start, (ax, ay), plan, budget, walls)
         if not out.within_budget:
             plan = self._plan(everything, all_obstacles)
@@ -601,6 +622,143 @@ class World:
             t = self._integrate(t, acc_x, acc_y).stopped_at(cfg.arena_half_size)
         self.target_pos = torch.stack((t.px, t.py), dim=-1)
         self.target_vel = torch.stack((t.vx, t.vy), dim=-1)
+
+    # ------------------------------------------------------------------ the fused (packed) step
+    # The same step as `_run_substeps` + `_move_target`, on packed tensors: x and y stacked into
+    # [2, B] so one operation moves both coordinates, and the bodies laid out as
+    #     columns [0, E·N): robots | E·N: the far-away sentinel | (E·N, E·N + 1 + E): targets
+    # so the targets are integrated and walled with the robots (no separate loop), and candidate
+    # gathers need no sentinel appended per pass. Each column goes through exactly the operations
+    # of the plain path (walls where a body cannot reach one leave it bit for bit unchanged), so
+    # both give the same floats; tests/flocking/test_fused.py compares them. ``World.fused``
+    # chooses (default True).
+
+    def _pack_state(self, a: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+        """Packed start ``(p, v, dv, lim)``: centres, velocities after drag, per-substep
+        velocity increments a·h, and each column's wall limit, all [2, E·N + 1 + E]."""
+        cfg = self.config
+        E, N = self.n_envs, cfg.n_agents
+        M, h, keep = E * N, cfg.substep_dt, 1.0 - cfg.drag
+        kw = _kw(self)
+        far = torch.full((2, 1), _FAR, **kw)
+        zero = torch.zeros(2, 1, **kw)
+        p = torch.cat((self.positions.reshape(M, 2).T, far, self.target_pos.T), 1)
+        v = keep * torch.cat((self.velocities.reshape(M, 2).T, zero, self.target_vel.T), 1)
+        acc = torch.tensor(cfg.target_acceleration, dtype=torch.float64) * h  # as a float
+        dv_target = acc.to(self.dtype).view(2, 1).expand(2, E).to(self.device)
+        dv = torch.cat((a.reshape(M, 2).T * h, zero, dv_target), 1)
+        L = cfg.arena_half_size
+        lim = torch.cat(
+            (
+                torch.full((M,), L - cfg.agent_radius, **kw),
+                torch.full((1,), 2 * _FAR, **kw),
+                torch.full((E,), L, **kw),
+            )
+        )
+        return p, v, dv, lim
+
+    def _speed_cap_packed(self, v: Tensor) -> Tensor:
+        vmax = self.config.max_speed
+        if vmax is None:
+            return v
+        scale = torch.clamp(vmax / torch.sqrt(v[0] * v[0] + v[1] * v[1]).clamp_min(_EPS), max=1.0)
+        return v * scale
+
+    @staticmethod
+    def _stop_packed(p: Tensor, v: Tensor, lim: Tensor | float) -> Tensor:
+        """`_stop` of both coordinates at once."""
+        return torch.where((p.abs() >= lim) & (p * v > 0), 0.0, v)
+
+    def _project_packed(
+        self, p: Tensor, v: Tensor, plan: _Plan, obstacles: Tensor | None, walls: bool
+    ) -> tuple[Tensor, Tensor, Tensor | None, Tensor | None, bool]:
+        """`_project_contacts` on packed [2, B] state; ``obstacles`` [2, A, K_o] or None."""
+        cfg = self.config
+        r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
+        L = cfg.arena_half_size - r
+        rows, robots = plan.rows, plan.robots
+        A, K = robots.shape
+        hit_r = hit_o = None
+        pushed = False
+        resolve = cfg.collision_iterations > 0
+        flat = robots.reshape(-1)
+        for it in range(max(cfg.collision_iterations, 1)):
+            slop = 0.0 if it == 0 else cfg.overlap_tolerance
+            qp, qv = p.index_select(1, rows), v.index_select(1, rows)  # [2, A]
+            moved = False
+            if K:
+                d = qp.unsqueeze(2) - p.index_select(1, flat).view(2, A, K)  # p_i − p_j
+                d2 = d[0] * d[0] + d[1] * d[1]
+                if it == 0:
+                    hit_r = (d2 < (2 * r + tol) ** 2).any(-1)
+                if resolve and bool((d2 < (2 * r - slop) ** 2).any()):
+                    dist = torch.sqrt(d2)
+                    overlap = (2 * r - dist).clamp_min(0.0)
+                    n = d * (1.0 / dist.clamp_min(_EPS))
+                    coincident = dist <= _EPS
+                    if bool(coincident.any()):
+                        sign = torch.sign((robots - rows.unsqueeze(1)).to(self.dtype))
+                        n = torch.stack((torch.where(coincident, sign, n[0]), n[1]))
+                    rel = qv.unsqueeze(2) - v.index_select(1, flat).view(2, A, K)
+                    w = (rel[0] * n[0] + rel[1] * n[1]).clamp_max(0.0)
+                    w = torch.where(overlap > 0, w, 0.0)
+                    qp = qp + 0.5 * (overlap * n).sum(-1)
+                    qv = qv - 0.5 * (w * n).sum(-1)
+                    moved = True
+            if obstacles is not None:
+                d = qp.unsqueeze(2) - obstacles  # p_i − o
+                d2 = d[0] * d[0] + d[1] * d[1]
+                if it == 0:
+                    hit_o = (d2 < (r + R + tol) ** 2).any(-1)
+                if resolve and bool((d2 < (r + R - slop) ** 2).any()):
+                    dist = torch.sqrt(d2)
+                    overlap = (r + R - dist).clamp_min(0.0)
+                    inv = 1.0 / dist.clamp_min(_EPS)
+                    n = torch.stack((torch.where(dist > _EPS, d[0] * inv, 1.0), d[1] * inv))
+                    w = (qv[0].unsqueeze(1) * n[0] + qv[1].unsqueeze(1) * n[1]).clamp_max(0.0)
+                    w = torch.where(overlap > 0, w, 0.0)
+                    qp = qp + (overlap * n).sum(-1)
+                    qv = qv - (w * n).sum(-1)
+                    moved = True
+            if not moved:
+                break
+            if walls:
+                qp = qp.clamp(-L, L)
+                qv = self._stop_packed(qp, qv, L)
+            p, v = p.index_copy(1, rows, qp), v.index_copy(1, rows, qv)
+            pushed = True
+        return p, v, hit_r, hit_o, pushed
+
+    def _run_packed(
+        self, state: tuple[Tensor, Tensor, Tensor, Tensor], plan: _Plan, budget, walls: bool
+    ) -> tuple[_Outcome, Tensor, Tensor]:
+        """`_run_substeps` then `_move_target`, fused: the outcome and the packed (p, v)."""
+        cfg = self.config
+        E, N = self.n_envs, cfg.n_agents
+        M, h = E * N, cfg.substep_dt
+        p, v, dv, lim = state
+        p0 = p
+        obstacles = None if plan.obstacles is None else torch.stack(plan.obstacles)
+        no_hit = torch.zeros(plan.rows.shape[0], dtype=torch.bool, device=self.device)
+        hit_r = hit_o = no_hit
+        contacts = plan.rows.numel() > 0
+        pushed = False
+        for _ in range(cfg.substeps):
+            v = self._speed_cap_packed(v + dv)
+            p = (p + v * h).clamp(-lim, lim)
+            if contacts:
+                p, v, near_r, near_o, moved = self._project_packed(p, v, plan, obstacles, walls)
+                pushed = pushed or moved
+                hit_r = hit_r if near_r is None else hit_r | near_r
+                hit_o = hit_o if near_o is None else hit_o | near_o
+            v = self._stop_packed(p, v, lim)
+            if budget is not None and pushed:
+                m = (p[:, :M] - p0[:, :M]).view(2, E, N)
+                if bool((m[0] * m[0] + m[1] * m[1] > budget * budget).any()):
+                    bodies = _Bodies(p[0, :M], p[1, :M], v[0, :M], v[1, :M])
+                    return _Outcome(bodies, hit_r, hit_o, plan.rows, False), p, v
+        bodies = _Bodies(p[0, :M], p[1, :M], v[0, :M], v[1, :M])
+        return _Outcome(bodies, hit_r, hit_o, plan.rows, True), p, v
 
     # ------------------------------------------------------------------ queries
     def surface_gaps(self) -> tuple[Tensor, Tensor]:

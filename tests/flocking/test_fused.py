@@ -106,3 +106,96 @@ def test_neighbour_slots_equal_a_loop_over_robots(n_agents, max_neighbours, acti
             assert obs[key].shape == value.shape and obs[key].dtype == value.dtype, key
             torch.testing.assert_close(obs[key], value, rtol=0, atol=1e-6, msg=key)
         assert torch.equal(obs["neighbour_actions"], want["neighbour_actions"])  # a gather
+
+
+# ---------------------------------------------------------------- the fused world step
+def twin_worlds(cfg: FlockingConfig, n_envs: int, seed: int):
+    from flocking.world import World
+
+    fused, plain = (World(cfg, n_envs, generator=torch.Generator().manual_seed(seed)) for _ in "ab")
+    fused.reset()
+    plain.reset()
+    plain.fused = False
+    return fused, plain
+
+
+def assert_same_step(fused, plain, a: torch.Tensor) -> int:
+    cf, cp = fused.step(a), plain.step(a)
+    assert torch.equal(cf.robot, cp.robot) and torch.equal(cf.obstacle, cp.obstacle)
+    for name in ("positions", "velocities", "target_pos", "target_vel"):
+        x, y = getattr(fused, name), getattr(plain, name)
+        assert x.shape == y.shape and x.is_contiguous(), name
+        assert torch.equal(x, y), name  # the same floats, not merely close
+    return int(cf.collided.sum())
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [
+        FlockingConfig(),  # the issue's 10 robots / 10 obstacles
+        FlockingConfig(n_agents=40, n_obstacles=30, agent_spawn_x=(-7.5, -6.5)),  # crowded
+        FlockingConfig(  # speed cap, no obstacles
+            n_agents=6,
+            n_obstacles=0,
+            max_speed=0.5,
+            agent_spawn_x=(-7.5, -7.0),
+            agent_spawn_y=(-0.5, 0.5),
+        ),
+        FlockingConfig(n_agents=1, n_obstacles=4),  # no robot pairs
+        FlockingConfig(n_agents=8, n_obstacles=5, collision_iterations=0),  # flags only
+        FlockingConfig(n_agents=5, n_obstacles=3, target_acceleration=(3.0, -2.0)),  # target walled
+    ],
+    ids=["10-10", "crowd", "capped", "single", "no-solver", "target-wall"],
+)
+def test_fused_world_step_equals_the_plain_one(cfg):
+    fused, plain = twin_worlds(cfg, n_envs=4, seed=2)
+    g = torch.Generator().manual_seed(5)
+    hits = 0
+    for t in range(50):
+        a = torch.rand(4, cfg.n_agents, 2, generator=g) * 6 - 3
+        if t >= 25:
+            a[..., 0] = -3.0  # everyone into the west wall, crowds and all
+        hits += assert_same_step(fused, plain, a)
+    if cfg.n_agents > 1:
+        assert hits > 0  # contacts were really exercised
+
+
+def test_fused_corner_crush_and_exhaustive_equal_the_plain_step():
+    cfg = FlockingConfig(
+        n_agents=10, n_obstacles=0, agent_spawn_x=(5.0, 7.5), agent_spawn_y=(5.0, 7.5)
+    )
+    for exhaustive in (False, True):
+        fused, plain = twin_worlds(cfg, n_envs=2, seed=0)
+        fused.exhaustive = plain.exhaustive = exhaustive
+        for _ in range(30):
+            assert_same_step(fused, plain, torch.full((2, 10, 2), 3.0))
+
+
+def test_fused_budget_fallback_equals_the_plain_one(monkeypatch):
+    """A rejected pruned attempt is redone over all pairs from the same packed start."""
+    from flocking.world import World
+
+    cfg = FlockingConfig(n_agents=40, n_obstacles=30, agent_spawn_x=(-7.5, -6.5))
+    fused, plain = twin_worlds(cfg, n_envs=2, seed=4)
+    calls = []
+    original = World._run_packed
+
+    def failing_first(self, state, plan, budget, walls):
+        out, p, v = original(self, state, plan, budget, walls)
+        calls.append(budget is None)
+        return (out._replace(within_budget=False) if budget is not None else out), p, v
+
+    monkeypatch.setattr(World, "_run_packed", failing_first)
+    a = torch.rand(2, 40, 2, generator=torch.Generator().manual_seed(0)) * 6 - 3
+    fused.step(a)
+    assert calls == [False, True]
+    plain.exhaustive = True  # what the fallback computes
+    plain.step(a)
+    assert torch.equal(fused.positions, plain.positions)
+    assert torch.equal(fused.target_pos, plain.target_pos)
+
+
+def test_the_fused_step_is_the_default():
+    from flocking.world import World
+
+    assert World(FlockingConfig(), 1).fused is True

@@ -227,6 +227,7 @@ def test_budget_fallback_recomputes_over_all_pairs(monkeypatch):
     """If a robot leaves its displacement budget, the step is redone exhaustively."""
     cfg = FlockingConfig(n_agents=40, n_obstacles=30, agent_spawn_x=(-7.5, -6.5))
     fast, slow = make(cfg, n_envs=2, seed=4), make(cfg, n_envs=2, seed=4)
+    fast.fused = False  # the plain path (test_fused.py checks the fused one's fallback)
     slow.exhaustive = True
     calls = []
     original = World._run_substeps
@@ -276,16 +277,27 @@ def deepest_overlap(positions, obstacles, cfg: FlockingConfig) -> float:
 
 def run_recording_substeps(monkeypatch, w: World, action, steps: int) -> float:
     """Step ``w`` under ``action(w)``; the deepest overlap after every substep (loop oracle)."""
-    original = World._project_contacts
     seen = []
+    if w.fused:  # the default: packed [2, bodies] state, robots first
+        packed = World._project_packed
 
-    def recording(self, b, plan, walls, far):
-        out = original(self, b, plan, walls, far)
-        E, N = self.n_envs, self.config.n_agents
-        seen.append(torch.stack((out[0].px, out[0].py), -1).view(E, N, 2))
-        return out
+        def recording(self, p, v, plan, obstacles, walls):
+            out = packed(self, p, v, plan, obstacles, walls)
+            E, N = self.n_envs, self.config.n_agents
+            seen.append(out[0][:, : E * N].T.reshape(E, N, 2))
+            return out
 
-    monkeypatch.setattr(World, "_project_contacts", recording)
+        monkeypatch.setattr(World, "_project_packed", recording)
+    else:
+        plain = World._project_contacts
+
+        def recording(self, b, plan, walls, far):
+            out = plain(self, b, plan, walls, far)
+            E, N = self.n_envs, self.config.n_agents
+            seen.append(torch.stack((out[0].px, out[0].py), -1).view(E, N, 2))
+            return out
+
+        monkeypatch.setattr(World, "_project_contacts", recording)
     worst = 0.0
     for _ in range(steps):
         seen.clear()
