@@ -7,7 +7,8 @@ on the report's seven (robots, obstacles) configurations, and evaluates our lear
 checkpoints shipped in ``results/`` (the simple method and PPO-AA with the report's constants and
 with ours, PPO-AA with a centralised critic), printing success rate, flocking order and tracking
 distance beside the report's PPO-AA and simple-method rows. It then records our PPO-AA flocking with
-30 robots among 50 obstacles (``runs/chapter6_flock.rrd``, Figure 6.2's view). ``--episodes`` sets
+30 robots among 50 obstacles (``runs/chapter6_flock.rrd``, Figure 6.2's view) and draws the shipped
+runs' learning curves (``runs/figure_6_1.rrd``, Figure 6.1's counterpart, from results/*/metrics.csv). ``--episodes`` sets
 the episodes per configuration (the report uses 10; the default here is 2 so that the script runs
 in about a minute on a laptop CPU); ``--all-seeds`` pools every shipped training seed. The full
 tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results/tables.txt``).
@@ -16,7 +17,9 @@ tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
+import numpy as np
 import torch
 
 from book.common import Checks, cli_args, runs_dir
@@ -76,9 +79,6 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
     """Our learned rows, evaluated now from the checkpoints shipped in results/."""
     from dataclasses import replace
 
-    from flocking.config import FlockingConfig
-    from flocking.evaluate import actor_for_run
-    from flocking.render import record_episode
     from flocking.tables import METHODS, RESULTS, evaluate_runs
 
     book.section(
@@ -97,16 +97,159 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
         print("(first training seed of each method; --all-seeds pools every shipped seed)")
     best = max(r.success_mean for r in rows if r.method.startswith("PPO-AA (ours, tuned)"))
     book.show("best success rate of our PPO-AA on a configuration", best)
-    run = RESULTS / METHODS[3].run_name(METHODS[3].seeds[0])
+    path = flock_recording(runs_dir() / "chapter6_flock.rrd", min(steps or 300, 300), seed)
+    print(f"recording of our PPO-AA with 30 robots among 50 obstacles: {path}")
+    curves = learning_curves_recording(runs_dir() / "figure_6_1.rrd")
+    print(f"learning curves of the shipped runs (Figure 6.1): {curves}")
+
+
+def flock_recording(path: Path, steps: int = 300, seed: int = EVALUATION_SEED) -> Path:
+    """Figure 6.2's counterpart: our PPO-AA (tuned, first seed, from results/) with 30 robots
+    among 50 obstacles, one evaluation episode, written to ``path``."""
+    from flocking.config import FlockingConfig
+    from flocking.evaluate import actor_for_run
+    from flocking.render import record_episode
+    from flocking.tables import METHODS, RESULTS
+
+    method = next(m for m in METHODS if m.name == "PPO-AA (ours, tuned)")
+    run = RESULTS / method.run_name(method.seeds[0])
+    if not (run / "policy.pt").exists():
+        raise FileNotFoundError(f"no shipped checkpoint {run}: python -m flocking.tables --train")
     actor, _ = actor_for_run(run)
-    path = record_episode(
-        runs_dir() / "chapter6_flock.rrd",
+    return record_episode(
+        path,
         actor,
         FlockingConfig(n_agents=30, n_obstacles=50),
-        steps=min(steps or 300, 300),
+        steps=steps,
         seed=seed,
+        note=f"Controller: our PPO-AA (tuned coefficients), the checkpoint `results/{run.name}`.",
     )
-    print(f"recording of our PPO-AA with 30 robots among 50 obstacles: {path}")
+
+
+def _metrics_csv(path: Path) -> dict[str, np.ndarray]:
+    """A run's ``metrics.csv`` as columns of floats (empty cells and 'nan' are NaN)."""
+    lines = path.read_text().splitlines()
+    header = lines[0].split(",")
+    rows = [
+        [float(x) if x not in ("", "nan") else np.nan for x in line.split(",")]
+        for line in lines[1:]
+    ]
+    table = np.array(rows, dtype=np.float64).reshape(len(rows), len(header))
+    return {name: table[:, i] for i, name in enumerate(header)}
+
+
+Curves = dict[tuple[int, int], tuple[np.ndarray, np.ndarray]]
+
+
+def learning_curves(results: Path) -> dict[str, tuple[int, Curves]]:
+    """Per method: how many shipped seeds it has and, per training configuration (robots,
+    obstacles), the agent steps and mean episode return at each logged iteration, averaged over
+    those seeds (cut to the shortest run)."""
+    from flocking.tables import METHODS
+
+    out: dict[str, tuple[int, Curves]] = {}
+    for method in METHODS:
+        runs = [results / method.run_name(s) / "metrics.csv" for s in method.seeds]
+        runs = [r for r in runs if r.exists()]
+        if not runs:
+            continue
+        tables = [_metrics_csv(r) for r in runs]
+        curves: Curves = {}
+        for n, o in method.train_on:
+            per_seed = []
+            for t in tables:
+                keep = (t["robots"] == n) & (t["obstacles"] == o) & np.isfinite(t["mean_return"])
+                per_seed.append((t["agent_steps"][keep], t["mean_return"][keep]))
+            length = min(len(x) for x, _ in per_seed)
+            steps = per_seed[0][0][:length]
+            mean = np.mean([r[:length] for _, r in per_seed], axis=0)
+            curves[n, o] = (steps, mean)
+        out[method.name] = (len(runs), curves)
+    return out
+
+
+FIGURE_6_1 = """# Figure 6.1: learning curves
+
+The report's Figure 6.1 (Section 6.2): the mean total return of training episodes over training,
+for each training configuration; the right-hand plots are 30 robots among 50 obstacles, as in the
+report. Here: the runs shipped in `results/` (one shared policy per run, trained on 10 robots /
+20 obstacles and 30 / 50 in turn), each curve the mean over a method's seeds.
+
+- **top**: the simple method (Section 5.1's reward), with the report's constants and ours;
+- **bottom**: PPO-AA (Section 5.2's Gibbs energies as reward), with the report's coefficients,
+  ours, and ours with a centralised critic.
+
+The two rows are different rewards, and so are the report's coefficients and ours within a
+row: compare a curve's shape and where it levels off, not heights across methods. Each method
+keeps its colour in every plot. x: environment steps of all robots (millions).
+"""
+
+
+def learning_curves_recording(path: Path, results: Path | None = None) -> Path:
+    """Figure 6.1's counterpart from the shipped runs' ``metrics.csv``: a 2 x 2 grid of titled
+    plots (row: reward scheme; column: training configuration), one colour per method."""
+    import rerun.blueprint as rrb
+
+    from flocking.render import (
+        Plot,
+        figure_blueprint,
+        log_description,
+        plots_bounds,
+        series_colour,
+        start_recording,
+    )
+    from flocking.tables import METHODS, RESULTS, TRAIN_CONFIGURATIONS
+
+    curves = learning_curves(RESULTS if results is None else results)
+    if not curves:
+        raise FileNotFoundError(f"no metrics.csv under {results or RESULTS}")
+    colours = {m.name: series_colour(i) for i, m in enumerate(METHODS)}
+    rows = {"simple": "simple method", "gibbs": "PPO-AA"}
+    plots = []
+    for r, (scheme, title) in enumerate(rows.items()):
+        names = [m for m in curves if m.lower().startswith(title.lower())]
+        for c, (n, o) in enumerate(TRAIN_CONFIGURATIONS):
+            series = [curves[m][1][n, o] for m in names if (n, o) in curves[m][1]]
+            if not series:
+                continue
+            lo = min(float(np.min(y)) for _, y in series)
+            hi = max(float(np.max(y)) for _, y in series)
+            x_hi = max(float(np.max(x)) for c in curves.values() for x, _ in c[1].values()) / 1e6
+            pad = 0.06 * (hi - lo) + 1e-9
+            plot = Plot(
+                f"figure_6_1/{scheme}_{n}_{o}",
+                x_range=(0.0, x_hi),
+                y_range=(lo - pad, hi + pad),
+                x_label="agent steps (millions)",
+                y_label=f"{title}: mean episode return, {n} robots / {o} obstacles",
+                legend_width=2.9 if c == len(TRAIN_CONFIGURATIONS) - 1 else 0.4,
+                offset=(6.0 * c, 4.0 * r),
+            )
+            plots.append((plot, names, (n, o)))
+    blueprint = figure_blueprint(
+        rrb.Spatial2DView(
+            origin="/figure_6_1",
+            name="Figure 6.1: mean episode return over training (shipped runs)",
+            visual_bounds=plots_bounds([p for p, *_ in plots]),
+        ),
+        main_share=3.0,
+    )
+    rec = start_recording("gibbs_marl_figure_6_1", path, blueprint)
+    for plot, names, config in plots:
+        plot.log_axes(rec)
+        for name in names:
+            seeds, per_config = curves[name]
+            steps, mean = per_config[config]
+            short = name.replace("Simple method ", "").replace("PPO-AA ", "")
+            label = f"{short}, mean of {seeds} seeds" if seeds > 1 else f"{short}, 1 seed"
+            slug = METHODS[[m.name for m in METHODS].index(name)].run_name(0)[:-3]
+            plot.log_line(rec, slug, steps / 1e6, mean, colours[name], label)
+        if plot.legend_width > 1:
+            plot.log_legend(rec)
+    log_description(rec, FIGURE_6_1)
+    rec.flush()
+    rec.disconnect()
+    return Path(path)
 
 
 def main(argv: list[str] | None = None) -> Checks:

@@ -203,13 +203,14 @@ class Plot:
         y = -xy[..., 1] * (y1 - y0) / self.height + y0
         return np.stack([x, y], axis=-1)
 
+    def extent(self) -> tuple[float, float, float, float]:
+        """``(x0, x1, y0, y1)`` in the view: the box, its tick labels and titles, and the legend."""
+        (ox, oy) = map(float, self.offset)
+        return (ox - 0.75, ox + self.width + self.legend_width, oy - self.height - 0.45, oy + 0.55)
+
     def bounds(self) -> rrb.VisualBounds2D:
-        """The view's visual bounds: the box, its tick labels and titles, and the legend."""
-        (ox, oy) = self.offset
-        return rrb.VisualBounds2D(
-            x_range=[ox - 0.75, ox + self.width + self.legend_width],
-            y_range=[oy - self.height - 0.45, oy + 0.55],
-        )
+        """The view's visual bounds: this plot's :meth:`extent`."""
+        return plots_bounds([self])
 
     def log_axes(self, rec: rr.RecordingStream) -> None:
         """The frame, grid lines, tick labels and the two axis titles (static)."""
@@ -305,6 +306,14 @@ class Plot:
             ),
             static=True,
         )
+
+
+def plots_bounds(plots: list[Plot]) -> rrb.VisualBounds2D:
+    """Visual bounds holding every plot of a view (several plots side by side or stacked)."""
+    if not plots:
+        raise ValueError("plots_bounds needs at least one plot")
+    x0, x1, y0, y1 = zip(*(p.extent() for p in plots), strict=True)
+    return rrb.VisualBounds2D(x_range=[min(x0), max(x1)], y_range=[min(y0), max(y1)])
 
 
 def log_description(rec: rr.RecordingStream, markdown: str, path: str = "description") -> None:
@@ -730,6 +739,7 @@ def record_episode(
     seed: int | None = None,
     env_index: int = 0,
     follow: float | None = 3.0,
+    note: str = "",
 ) -> Path:
     """Record one environment of an evaluation episode of ``actor`` (Figure 6.2's view).
 
@@ -739,7 +749,7 @@ def record_episode(
     obstacles, and a view that follows the flock (``follow`` metres each side of its centre; None:
     the whole arena). Metrics per step: ``collided`` (robots that have collided so far: Definition
     6.1's success rate is one minus its last value over N), ``flocking_order`` (Definition 6.2 at
-    that step) and ``mean_reward``.
+    that step) and ``mean_reward``. ``note`` (markdown) is added to the description panel.
     """
     from flocking.config import FlockingConfig
     from flocking.evaluation import EVALUATION_SEED, rollout
@@ -751,7 +761,8 @@ def record_episode(
         raise ValueError(f"steps must be an int >= 1, got {steps!r}")
     e = env_index
     collided = torch.zeros(config.n_agents, dtype=torch.bool)
-    with EpisodeRecorder(path, config, follow=follow) as rec:
+    description = EPISODE_DESCRIPTION + (f"\n{note}\n" if note else "")
+    with EpisodeRecorder(path, config, follow=follow, description=description) as rec:
 
         def lidar_of(obs: object) -> torch.Tensor:
             return obs["lidar"][e] if isinstance(obs, dict) else obs[e, :, 6:]  # type: ignore[index]

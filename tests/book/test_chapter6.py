@@ -1,5 +1,7 @@
 """book/chapter6.py: the metric checks agree, and the controllers' table prints every configuration."""
 
+import pytest
+
 import book.chapter6 as chapter6
 
 
@@ -13,3 +15,39 @@ def test_chapter6_checks_and_table(capsys):
     for n, o in [(5, 10), (5, 20), (5, 50), (10, 10), (10, 20), (10, 50), (30, 50)]:
         assert f"({n}, {o})" in text
     assert text.count("Reynolds") >= 2 and text.count("Olfati-Saber") >= 2
+
+
+def test_figure_6_1_learning_curves_from_the_shipped_runs(tmp_path):
+    """Each method's curve is the mean over its seeds of metrics.csv's logged mean_return, per
+    training configuration (checked against a plain csv reading), and every plot is recorded."""
+    import csv
+
+    import numpy as np
+
+    from book.common import recording_rows
+    from flocking.tables import METHODS, RESULTS
+
+    curves = chapter6.learning_curves(RESULTS)
+    tuned = next(m for m in METHODS if m.name == "Simple method (ours, tuned)")
+    seeds, per_config = curves[tuned.name]
+    assert seeds == len(tuned.seeds) == 3
+    returns = []
+    for s in tuned.seeds:
+        with open(RESULTS / tuned.run_name(s) / "metrics.csv") as f:
+            rows = [r for r in csv.DictReader(f) if (r["robots"], r["obstacles"]) == ("30", "50")]
+        returns.append([float(r["mean_return"]) for r in rows if r["mean_return"] != "nan"])
+    n = min(map(len, returns))
+    steps, mean = per_config[30, 50]
+    assert len(mean) == n > 10
+    assert mean == pytest.approx(np.mean([r[:n] for r in returns], axis=0))
+    assert (np.diff(steps) > 0).all()
+
+    path = chapter6.learning_curves_recording(tmp_path / "figure_6_1.rrd")
+    rows = recording_rows(path)
+    for scheme, methods in (("simple", METHODS[:2]), ("gibbs", METHODS[2:])):
+        for n_robots, n_obstacles in ((10, 20), (30, 50)):
+            plot = f"/figure_6_1/{scheme}_{n_robots}_{n_obstacles}"
+            assert rows[f"{plot}/axes/titles"] == 1
+            for m in methods:
+                assert rows[f"{plot}/series/{m.run_name(0)[:-3]}"] == 1
+    assert rows["/description"] == 1
