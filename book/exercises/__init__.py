@@ -182,6 +182,15 @@ EXERCISES: dict[str, Exercise] = _register(
         "matrix, and a flock where both reach -c_p1 |V|.",
     ),
     Exercise(
+        "5.3",
+        "The simple method's distance reward is a potential reward",
+        5,
+        "ex5_3_potential_reward",
+        "ch5:potential_reward",
+        "R^d of Section 5.1.1 from the spacing potential, against FlockingEnv's reward terms "
+        "step by step; summed over an episode it telescopes.",
+    ),
+    Exercise(
         "6.1",
         "A flock metric of your own: polarisation",
         6,
@@ -198,6 +207,15 @@ EXERCISES: dict[str, Exercise] = _register(
         "ch6:survival",
         "Definition 6.1 at every step: the fraction of robots that have not collided yet, "
         "vectorised, on an Olfati-Saber rollout.",
+    ),
+    Exercise(
+        "6.3",
+        "Flocking order with a topological neighbourhood",
+        6,
+        "ex6_3_topological",
+        "ch6:topological",
+        "The k nearest robots as N_i, vectorised, fed to flocking_order (Def. 6.2) beside the "
+        "metric neighbourhood on a Reynolds rollout.",
     ),
 )
 

@@ -83,7 +83,10 @@ class Wrong(CheckFailure):
         if expected is None and got is None:
             text = what
         else:
-            text = f"{what}: expected {fmt(expected)}, got {fmt(got)}"
+            e, g = fmt(expected), fmt(got)
+            if e == g and isinstance(expected, float) and isinstance(got, float):
+                e, g = f"{expected:.12g}", f"{got:.12g}"  # equal to 6 digits: show more
+            text = f"{what}: expected {e}, got {g}"
         if detail:
             text += f" ({detail})"
         if hint:
@@ -197,14 +200,17 @@ def expect_array(
     labels: Sequence[Any] | Callable[[tuple[int, ...]], str] | None = None,
     hint: str | None = None,
     atol: float = 1e-8,
+    rtol: float = 1e-8,
 ) -> np.ndarray:
     """Raise Wrong naming the first entry of ``got`` that differs from ``expected``.
 
     ``labels`` names entries: a sequence (for 1-D arrays) or a function of the index tuple.
     """
+    if hasattr(expected, "detach"):
+        expected = expected.detach().cpu().numpy()
     expected = np.asarray(expected, dtype=float)
     arr = as_array(what, got, expected.shape)
-    bad = ~np.isclose(arr, expected, rtol=1e-8, atol=atol)
+    bad = ~np.isclose(arr, expected, rtol=rtol, atol=atol)
     bad |= np.isnan(arr) & ~np.isnan(expected)
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])

@@ -257,6 +257,23 @@ def test_5_2_energy_without_the_factor_v_and_a_wrong_flock():
     assert "Proposition 5.2: every pair at d_r = 0.6" in msg
 
 
+def test_5_3_reward_with_the_wrong_sign_and_a_self_pair():
+    ref = load(EXERCISES["5.3"], solution=True)
+    msg = _planted(
+        "5.3", distance_reward=lambda p0, p1, d_r, k: -ref.distance_reward(p0, p1, d_r, k)
+    )
+    assert msg.startswith(
+        "distance_reward at step 1 (against FlockingEnv's info['reward_terms']['distance'])"
+        "[env 0, robot 0]: expected "
+    )
+    msg = _planted(
+        "5.3",
+        spacing_potential=lambda p, d_r: ((torch.cdist(p, p) - d_r) ** 2).sum(-1),  # j = i too
+    )
+    assert msg.startswith("spacing_potential at the start of the episodes[env 0, robot 0]")
+    assert "leave out j = i" in msg
+
+
 # ---------------------------------------------------------------- planted wrong answers, Ch 6
 
 
@@ -275,6 +292,19 @@ def test_6_2_per_step_rate_instead_of_survival():
         "survival_curve of random collision flags [4 episodes, 30 steps, 5 robots][episode "
     )
     assert "hint: a robot counts as failed from its first collision on" in msg
+
+
+def test_6_3_a_robot_is_not_its_own_neighbour():
+    def nearest_neighbours(positions, k):
+        d = torch.cdist(positions, positions)
+        idx = torch.topk(d, k, largest=False).indices  # the robot itself comes first
+        return torch.zeros(d.shape, dtype=torch.bool).scatter(-1, idx, True)
+
+    msg = _planted("6.3", nearest_neighbours=nearest_neighbours)
+    assert msg.startswith(
+        "nearest_neighbours(random positions [2 episodes, 4 steps, 6 robots], k=2)"
+        "[episode 0, step 1, robot 0 -> 0]: expected 0, got 1"
+    )
 
 
 # ---------------------------------------------------------------- errors in student code

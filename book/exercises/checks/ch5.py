@@ -197,3 +197,73 @@ def pairwise_energies(module: ModuleType) -> str:
         f"but Ê_p = {fmt(float(eh[4]))} (the isolated robot adds nothing to Ê_p, while E_p "
         "spreads |V| over the edges): the shared minimum needs every robot to have a neighbour."
     )
+
+
+# ------------------------------------------------------------------------------ 5.3 potentials
+
+POTENTIAL_CONFIG = FlockingConfig(n_agents=5, n_obstacles=4)
+POTENTIAL_EPISODES, POTENTIAL_STEPS = 3, 40
+
+
+def spacing_potential_loop(positions: torch.Tensor, d_r: float) -> torch.Tensor:
+    """The oracle: S_i = sum_{j != i} (|p_i - p_j| - d_r)^2, robot by robot."""
+    E, N, _ = positions.shape
+    out = torch.zeros(E, N, dtype=torch.float64)
+    for e in range(E):
+        for i in range(N):
+            for j in range(N):
+                if j != i:
+                    d = math.dist(positions[e, i].tolist(), positions[e, j].tolist())
+                    out[e, i] += (d - d_r) ** 2
+    return out
+
+
+def simple_rollout(config: FlockingConfig, episodes: int, steps: int):
+    """Reynolds under the simple scheme: positions [T + 1, E, N, 2] (reset first) and the env's
+    R^d terms [T, E, N] (``info["reward_terms"]["distance"]``)."""
+    from flocking.evaluation import ControllerActor, rollout
+
+    positions, terms = [], []
+
+    def on_step(t, env, obs, actions, rewards, info) -> None:
+        positions.append(info["positions"].clone())
+        if t > 0:
+            terms.append(info["reward_terms"]["distance"].clone())
+
+    rollout(ControllerActor(Reynolds.from_config(config)), config, episodes, steps=steps,
+            on_step=on_step)  # fmt: skip
+    return torch.stack(positions), torch.stack(terms)
+
+
+def potential_reward(module: ModuleType) -> str:
+    cfg = POTENTIAL_CONFIG
+    d_r, delta = cfg.desired_distance, cfg.delta_d
+    positions, env_terms = simple_rollout(cfg, POTENTIAL_EPISODES, POTENTIAL_STEPS)
+    robot = lambda i: f"env {i[0]}, robot {i[1]}"  # noqa: E731
+    got = call(module, "spacing_potential", positions[0].clone(), d_r)
+    expect_array(
+        "spacing_potential at the start of the episodes", spacing_potential_loop(positions[0], d_r),
+        got, robot, atol=1e-6, rtol=1e-5,
+        hint="S_i = sum over the other robots j of (|p_i - p_j| - d_r)^2: leave out j = i",
+    )  # fmt: skip
+    for t in range(POTENTIAL_STEPS):
+        got = call(module, "distance_reward", positions[t].clone(), positions[t + 1].clone(),
+                   d_r, delta)  # fmt: skip
+        expect_array(
+            f"distance_reward at step {t + 1} (against FlockingEnv's info['reward_terms']"
+            "['distance'])", env_terms[t], got, robot, atol=1e-5, rtol=1e-4,
+            hint="R^d_i = delta_d / (n - 1) (S_i,t-1 - S_i,t): the drop in the potential",
+        )  # fmt: skip
+    total = env_terms.sum(0)
+    n = cfg.n_agents
+    start = spacing_potential_loop(positions[0], d_r)
+    end = spacing_potential_loop(positions[-1], d_r)
+    telescoped = delta / (n - 1) * (start - end)
+    gap = float((total.double() - telescoped).abs().max())
+    return (
+        f"your R^d matches the environment's at every step. Summed over the {POTENTIAL_STEPS} "
+        f"steps, robot 0 of env 0 collected {fmt(float(total[0, 0]))}; delta_d / (n - 1) "
+        f"(S_0 - S_T) = {fmt(float(telescoped[0, 0]))} (largest difference over all robots "
+        f"{fmt(gap)}): a potential reward telescopes, so its return depends only on where the "
+        "episode starts and ends, not on the path between."
+    )

@@ -157,3 +157,67 @@ def survival(module: ModuleType) -> str:
         f"{when}. A success rate alone does not say whether the robots failed at once or late "
         "in the episode; the curve does."
     )
+
+
+# ------------------------------------------------------------------------------ 6.3 topological
+
+TOPO_CONFIG = FlockingConfig(n_agents=8, n_obstacles=10)
+TOPO_EPISODES, TOPO_STEPS, TOPO_K = 3, 60, 3
+
+
+def nearest_neighbours_loop(positions: torch.Tensor, k: int) -> torch.Tensor:
+    """The oracle: row i marks the k robots nearest to i (not i; ties to the lower index)."""
+    *lead, N, _ = positions.shape
+    flat = positions.reshape(-1, N, 2)
+    out = torch.zeros(flat.shape[0], N, N, dtype=torch.bool)
+    for b in range(flat.shape[0]):
+        pts = flat[b].tolist()
+        for i in range(N):
+            others = sorted((math.dist(pts[i], pts[j]), j) for j in range(N) if j != i)
+            for _, j in others[:k]:
+                out[b, i, j] = True
+    return out.reshape(*lead, N, N)
+
+
+def topological(module: ModuleType) -> str:
+    from flocking.metrics import flocking_order
+
+    g = torch.Generator().manual_seed(13)
+    pts = torch.rand(2, 4, 6, 2, generator=g, dtype=torch.float64)
+    got = call(module, "nearest_neighbours", pts.clone(), 2)
+    expect_array(
+        "nearest_neighbours(random positions [2 episodes, 4 steps, 6 robots], k=2)",
+        nearest_neighbours_loop(pts, 2).double(), torch.as_tensor(got).double(),
+        labels=lambda i: f"episode {i[0]}, step {i[1] + 1}, robot {i[2]} -> {i[3]}",
+        hint="row i is True at the k robots nearest to robot i, never at i itself "
+        "(torch.cdist, then topk with largest=False on the distances with the diagonal at inf)",
+    )  # fmt: skip
+    kept: dict[str, list[torch.Tensor]] = {"positions": [], "velocities": [], "neighbours": []}
+
+    def on_step(t, env, obs, actions, rewards, info) -> None:
+        if t > 0:
+            for key, values in kept.items():
+                values.append(info[key].clone())
+
+    actor = ControllerActor(Reynolds.from_config(TOPO_CONFIG))
+    rollout(actor, TOPO_CONFIG, TOPO_EPISODES, steps=TOPO_STEPS, on_step=on_step)
+    info = {key: torch.stack(v, 1) for key, v in kept.items()}
+    topo = call(module, "nearest_neighbours", info["positions"].clone(), TOPO_K)
+    expect_array(
+        f"nearest_neighbours of a Reynolds rollout (k = {TOPO_K})",
+        nearest_neighbours_loop(info["positions"], TOPO_K).double(),
+        torch.as_tensor(topo).double(),
+        labels=lambda i: f"episode {i[0]}, step {i[1] + 1}, robot {i[2]} -> {i[3]}",
+        hint="positions are [n_envs, T, n_agents, 2]; the mask is [n_envs, T, n_agents, n_agents]",
+    )  # fmt: skip
+    metric = flocking_order(info["velocities"], info["neighbours"])
+    topological_order = flocking_order(info["velocities"], torch.as_tensor(topo, dtype=torch.bool))
+    isolated = float((~info["neighbours"].any(-1)).float().mean())
+    return (
+        f"with your {TOPO_K} nearest neighbours, flocking order (Def. 6.2) of the Reynolds "
+        f"rollouts is {fmt(topological_order)}; with the metric neighbourhood of radius "
+        f"{fmt(TOPO_CONFIG.interaction_range)} m it is {fmt(metric)}, where robots with nobody "
+        f"within range ({fmt(100 * isolated)}% of robot-steps) are left out. A topological "
+        "neighbourhood (Ballerini et al. 2008: starlings follow six or seven nearest birds) never "
+        "leaves a robot alone, however spread out the flock is."
+    )
