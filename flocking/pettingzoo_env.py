@@ -10,8 +10,17 @@ translates tensors to the dicts of numpy arrays keyed by agent name that Petting
   neighbour_actions, lidar)`` with the shapes of `FlockingEnv` less the batch dimensions;
   action ``Discrete(m·l + 2)``.
 
+Every agent has its own space objects (seeding one agent's action space leaves the others' alone,
+as PettingZoo's seed test needs). ``state()`` is the global state, ``state_space`` its
+``Box(4N + 4,)``: the robots' positions (within the arena, [-L, L]), their velocities, then the
+target's position and velocity (unbounded).
+
 The episode ends for every agent at once after T steps (``truncations`` all True, ``agents``
 empty); there is no termination. ``infos[agent]`` holds the robot's ``collided`` flag.
+
+``render_mode="rgb_array"``: ``render()`` returns the arena as :func:`flocking.gym_env.flocking_frame`
+draws it (``pixels_per_metre``, default 40: 600 x 600); ``"human"`` streams that frame to a Rerun
+viewer at every reset and step.
 
 >>> from flocking.config import FlockingConfig
 >>> env = FlockingParallelEnv(FlockingConfig(n_agents=2, n_obstacles=1, episode_length=3))
@@ -26,6 +35,7 @@ empty); there is no termination. ``infos[agent]`` holds the robot's ``collided``
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -35,6 +45,7 @@ from pettingzoo import ParallelEnv
 
 from flocking.config import FlockingConfig
 from flocking.env import FlockingEnv
+from flocking.gym_env import RENDER_MODES, FlockingRenderer, one_env_numpy
 
 __all__ = ["FlockingParallelEnv"]
 
@@ -47,9 +58,11 @@ class FlockingParallelEnv(ParallelEnv):
         reward: ``"simple"`` or ``"gibbs"``.
         seed: seed for the first reset when ``reset`` gets none.
         device: torch device of the underlying env.
+        render_mode: None, ``"rgb_array"`` or ``"human"`` (module docstring).
+        pixels_per_metre: scale of the frames.
     """
 
-    metadata = {"name": "flocking_v0", "render_modes": []}
+    metadata = {"name": "flocking_v0", "render_modes": RENDER_MODES, "render_fps": 10}
 
     def __init__(
         self,
@@ -57,17 +70,23 @@ class FlockingParallelEnv(ParallelEnv):
         reward: str = "simple",
         seed: int | None = None,
         device: str | torch.device = "cpu",
+        render_mode: str | None = None,
+        pixels_per_metre: float = 40.0,
     ) -> None:
         self.config = config if config is not None else FlockingConfig()
         self.env = FlockingEnv(self.config, n_envs=1, reward=reward, device=device, seed=seed)
-        self.render_mode = None
+        self.render_mode = render_mode
+        self._renderer = FlockingRenderer(self.env, render_mode, pixels_per_metre)
         self.possible_agents = [f"agent_{i}" for i in range(self.config.n_agents)]
         self.agents: list[str] = []
-        # one robot's spaces, as FlockingEnv defines them
+        # one robot's spaces, as FlockingEnv defines them; each agent its own objects
         obs_space = self.env.single_observation_space
         act_space = self.env.single_action_space
-        self._obs_spaces = {a: obs_space for a in self.possible_agents}
-        self._act_spaces = {a: act_space for a in self.possible_agents}
+        self._obs_spaces = {a: copy.deepcopy(obs_space) for a in self.possible_agents}
+        self._act_spaces = {a: copy.deepcopy(act_space) for a in self.possible_agents}
+        N, L, inf = self.config.n_agents, self.config.arena_half_size, np.inf
+        low = np.concatenate([np.full(2 * N, -L), np.full(2 * N + 4, -inf)]).astype(np.float32)
+        self.state_space = spaces.Box(low, -low, dtype=np.float32)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self._obs_spaces[agent]
@@ -76,25 +95,19 @@ class FlockingParallelEnv(ParallelEnv):
         return self._act_spaces[agent]
 
     def _split(self, obs: torch.Tensor | dict[str, torch.Tensor]) -> dict[str, Any]:
-        if isinstance(obs, dict):
-            arrays = {k: v[0].cpu().numpy() for k, v in obs.items()}
-            out = {}
-            for i, a in enumerate(self.possible_agents):
-                o = {k: v[i] for k, v in arrays.items()}
-                o["neighbour_mask"] = o["neighbour_mask"].astype(np.int8)
-                o["neighbour_index"] = o["neighbour_index"].astype(np.int64)
-                for k in ("ego", "neighbours", "neighbour_actions", "lidar"):
-                    o[k] = o[k].astype(np.float32)
-                out[a] = o
-            return out
-        arr = obs[0].cpu().numpy().astype(np.float32)
-        return {a: arr[i] for i, a in enumerate(self.possible_agents)}
+        arrays = one_env_numpy(obs)
+        if isinstance(arrays, dict):
+            return {
+                a: {k: v[i] for k, v in arrays.items()} for i, a in enumerate(self.possible_agents)
+            }
+        return {a: arrays[i] for i, a in enumerate(self.possible_agents)}
 
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, Any], dict[str, dict]]:
         obs, _ = self.env.reset(seed=seed)
         self.agents = list(self.possible_agents)
+        self._renderer.after_reset()
         return self._split(obs), {a: {} for a in self.agents}
 
     def step(self, actions: dict[str, Any]) -> tuple[dict, dict, dict, dict, dict]:
@@ -122,17 +135,18 @@ class FlockingParallelEnv(ParallelEnv):
         infos = {a: {"collided": bool(collided[i])} for i, a in enumerate(agents)}
         if done:
             self.agents = []
+        self._renderer.after_step(info)
         return observations, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
         """Global state: positions and velocities of all robots, then the target's (4N + 4)."""
         w = self.env.world
         parts = [w.positions[0], w.velocities[0], w.target_pos, w.target_vel]
-        return torch.cat([p.reshape(-1) for p in parts]).cpu().numpy()
+        return torch.cat([p.reshape(-1) for p in parts]).cpu().numpy().astype(np.float32)
 
-    def render(self) -> None:
-        """No built-in rendering: use ``flocking.render`` (Rerun recordings)."""
-        return None
+    def render(self) -> np.ndarray | None:
+        """The arena's frame ("rgb_array"), streamed to Rerun ("human"), or None."""
+        return self._renderer.render()
 
     def close(self) -> None:
-        return None
+        self._renderer.close()

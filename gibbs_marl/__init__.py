@@ -22,7 +22,7 @@ id                             what
 =============================  =====================================================================
 
 >>> import gymnasium as gym
->>> "gibbs_marl/GridWorld-v0" in gym.registry
+>>> "gibbs_marl/Flocking-v0" in gym.registry
 True
 """
 
@@ -35,6 +35,10 @@ __all__ = ["ENV_IDS", "register_envs"]
 ENV_IDS: dict[str, dict[str, str]] = {
     "gibbs_marl/TreasureHunt-v0": {"entry_point": "rl.envs.treasure_hunt_env:TreasureHuntEnv"},
     "gibbs_marl/GridWorld-v0": {"entry_point": "rl.envs.gridworld:GridWorld"},
+    "gibbs_marl/Flocking-v0": {
+        "entry_point": "flocking.gym_env:FlockingGymEnv",
+        "vector_entry_point": "flocking.gym_env:FlockingVectorEnv",
+    },
 }
 
 

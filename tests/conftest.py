@@ -19,7 +19,7 @@ import pytest  # noqa: E402
 @pytest.fixture(autouse=True)
 def _no_rerun_viewer(monkeypatch):
     """``render_mode="human"`` (``gibbs_marl.raster.HumanStream``) spawns a Rerun viewer; in tests
-    (check_env tries every declared render mode) its frames go to an in-memory recording instead."""
+    (check_env tries every declared render mode) its frames are written to the null device instead."""
     import gibbs_marl.raster
 
-    monkeypatch.setattr(gibbs_marl.raster, "spawn_viewer", lambda rec: rec.memory_recording())
+    monkeypatch.setattr(gibbs_marl.raster, "spawn_viewer", lambda rec: rec.save(os.devnull))

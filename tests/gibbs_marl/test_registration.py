@@ -72,3 +72,15 @@ def test_every_id_is_registered(env_id):
     assert spec.entry_point == gibbs_marl.ENV_IDS[env_id]["entry_point"]
     gibbs_marl.register_envs()  # idempotent: no re-registration warning, same spec
     assert gym.spec(env_id) is spec
+
+
+def test_readme_three_ways_in_runs(tmp_path):
+    """The README's "Three ways in" example, run as written in a fresh interpreter."""
+    from pathlib import Path
+
+    readme = (Path(__file__).parents[2] / "README.md").read_text()
+    section = readme.split("## Three ways in", 1)[1]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    code += "\nprint(obs.shape, hunt.reset(seed=0)[0], envs.num_envs, sorted(observations)[0])\n"
+    out = fresh_python(code, tmp_path)
+    assert out.strip() == "torch.Size([1024, 10, 18]) 0 1024 agent_0"
