@@ -21,6 +21,9 @@
 # The check compares your joint with `pgm`'s, your graph with `GibbsDistribution.markov_network`
 # and runs `pgm.markov_properties` on it, and tests every pairwise independence of the ladder on
 # the new joint table (`pgm.pairwise_independencies(ladder)[k].holds_in(Q)`).
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 2.1` (or `make exercise N=2.1`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

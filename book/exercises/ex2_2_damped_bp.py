@@ -21,6 +21,9 @@
 # Arrays: directed edge k goes from `src[k]` to `dst[k]`, `rev[k]` is the edge going back;
 # `log_pair[k, a, b]` = w(x_src = a, x_dst = b); `log_m[k, b]` = log m_{src[k] -> dst[k]}(b),
 # normalised so that the messages sum to 1.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 2.2` (or `make exercise N=2.2`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -11,6 +11,9 @@
 # sampler (`pgm.gibbs_sampling`). The check compares it with `P.conditional(site, others)`, which
 # eliminates over the whole model, on Example 2.1, a model with a three-variable factor and
 # variables of 3 states, and a 3 x 3 Ising grid.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 2.3` (or `make exercise N=2.3`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -11,8 +11,11 @@
 # 2. Solve Bellman's equation (3.1) for v_pi as the linear system it is (Section 3.1.2):
 #    `(I - gamma P_pi) v = r_pi` over the non-terminal states, v = 0 on the terminal one.
 #
-# Check with `python -m book.exercises check 3.1` (or `make exercise N=3.1`): it compares your
-# arrays with `rl.envs.GridWorld`'s and your values with `rl.policy_evaluation`.
+# The check compares your arrays with `rl.envs.GridWorld`'s and your values with
+# `rl.policy_evaluation`.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 3.1` (or `make exercise N=3.1`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

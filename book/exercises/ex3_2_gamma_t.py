@@ -14,6 +14,9 @@
 # Write one episode's estimate, with (`discount_weight=True`) and without the factor. The check
 # averages your estimate over 3000 episodes of the treasure hunt with gamma = 0.8 and compares it
 # with `rl.exact_policy_gradient` (Theorem 3.1, computed exactly from Bellman's equation).
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 3.2` (or `make exercise N=3.2`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

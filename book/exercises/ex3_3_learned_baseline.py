@@ -11,6 +11,9 @@
 # baseline alone is Monte Carlo policy evaluation, and should learn v_pi — the solution of
 # Bellman's equation (3.1). The check runs your update over 6000 episodes of the treasure hunt
 # under the uniform policy and compares w with `rl.policy_evaluation` (Example 3.2's values).
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 3.3` (or `make exercise N=3.3`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -15,6 +15,9 @@
 # The check runs your two steps along sampled episodes of the noisy treasure hunter
 # (`rl.pomdp.noisy_treasure_hunt`) and of random POMDPs, against `rl.pomdp.predict_belief` and
 # `rl.pomdp.condition_belief`.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 4.1` (or `make exercise N=4.1`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -13,6 +13,9 @@
 # of what it has heard so far ("hear-left" / "hear-right"), over a horizon of 3 steps. Reach the
 # optimum, which the check finds with multi-agent A* (`rl.maa_star`) and compares with the exact
 # value of your joint policy (`rl.evaluate_joint_policy`).
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 4.2` (or `make exercise N=4.2`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -13,6 +13,9 @@
 # Write the sensor model: both robots' observations from the state, coded as
 # `CELL_VALUES.index(...)` (0 B, 1 BB, 2 nothing, 3 robot, 4 wall). The check plays random
 # episodes of the environment and compares your observations with the ones it hands out.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 4.3` (or `make exercise N=4.3`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

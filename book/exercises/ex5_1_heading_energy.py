@@ -15,6 +15,9 @@
 # subclass that adds `terms["psi_h"]` is all it takes. The check drives a flock with the Reynolds
 # controller in `FlockingEnv` with your scheme as the reward, and compares every step's terms and
 # rewards with `GibbsReward`'s plus a robot-by-robot loop for psi_h.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 5.1` (or `make exercise N=5.1`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

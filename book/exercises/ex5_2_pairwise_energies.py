@@ -17,6 +17,9 @@
 #    default `GibbsCoefficients`: d_r = 0.6).
 #
 # The check compares 1 with `flocking.energies` on six flocks and evaluates 2 with it.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 5.2` (or `make exercise N=5.2`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -14,6 +14,9 @@
 # are [n_envs, n_agents, 2]). The check drives a flock with the Reynolds controller under the simple
 # scheme and compares your reward with the one `FlockingEnv` computes
 # (`info["reward_terms"]["distance"]`, from `flocking.rewards.SimpleReward`) at every step.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 5.3` (or `make exercise N=5.3`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

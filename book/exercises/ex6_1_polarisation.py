@@ -14,6 +14,9 @@
 # it on hand-made headings and on short rollouts of the Reynolds and Olfati-Saber controllers
 # (`flocking.evaluation.rollout`, nothing is trained), against a loop, and prints it beside the
 # flocking order of the same episodes.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 6.1` (or `make exercise N=6.1`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -12,6 +12,9 @@
 # over episodes and without a loop over the steps. The check compares it with
 # `flocking.metrics.success_rate` applied to every prefix of the episode, on random flags and on
 # 100 steps of 10 untrained (randomly pushed) robots among 50 obstacles.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 6.2` (or `make exercise N=6.2`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -10,6 +10,9 @@
 # marks the k robots closest to robot i (never i itself). The check compares it with a loop on
 # random points and on a Reynolds rollout (`flocking.evaluation.rollout`; nothing is trained), then
 # feeds it to `flocking.metrics.flocking_order` beside the metric neighbourhood.
+#
+# Fill in the gaps marked `TODO(student)`: each ends in `raise NotImplementedError`, which your
+# code replaces. Then run `python -m book.exercises check 6.3` (or `make exercise N=6.3`).
 
 # %%
 # ruff: noqa: F401, F841 - the set-up below is what the TODO(student) gaps will use

@@ -55,6 +55,7 @@ def test_starter_and_solution_files(exercise_id):
         assert text.startswith("# %% [markdown]\n")
         assert text.count("\n# %%\n") >= 2
     assert "TODO(student)" in starter and "raise NotImplementedError" in starter
+    assert f"`python -m book.exercises check {e.id}` (or `make exercise N={e.id}`)" in starter
     assert "TODO(student)" not in solution and "NotImplementedError" not in solution
     # the starter is the solution with gaps: every function of the solution is in the starter
     defs = re.findall(r"^(?:def|class) (\w+)", solution, flags=re.M)
