@@ -76,6 +76,7 @@ class FlockingParallelEnv(ParallelEnv):
         self.config = config if config is not None else FlockingConfig()
         self.env = FlockingEnv(self.config, n_envs=1, reward=reward, device=device, seed=seed)
         self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": round(1 / self.config.dt)}
         self._renderer = FlockingRenderer(self.env, render_mode, pixels_per_metre)
         self.possible_agents = [f"agent_{i}" for i in range(self.config.n_agents)]
         self.agents: list[str] = []
