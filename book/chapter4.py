@@ -29,7 +29,15 @@ from pathlib import Path
 import numpy as np
 
 from book.common import Checks, cli_args, runs_dir
-from flocking.render import start_recording
+from flocking.render import (
+    PALETTE,
+    Plot,
+    figure_blueprint,
+    log_description,
+    plots_bounds,
+    series_colour,
+    start_recording,
+)
 from rl.dec_pomdp import (
     brute_force_optimum,
     centralised_pomdp_value,
@@ -431,42 +439,114 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
 
-    blueprint = rrb.Blueprint(
+    tiger_plots, training_plots = {}, {}
+    for h in sorted({h for h, _ in tiger["learner_curves"]}):
+        curves = [c for (hh, _), c in tiger["learner_curves"].items() if hh == h]
+        optimum = float(tiger["values"][h][0]) if h in tiger["values"] else None
+        lo = min(float(np.min(c)) for c in curves)
+        hi = max([float(np.max(c)) for c in curves] + ([optimum] if optimum is not None else []))
+        tiger_plots[h] = Plot(
+            f"dec_tiger/h{h}",
+            x_range=(0, max(len(c) for c in curves) - 1),
+            y_range=(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo)),
+            x_label="update (256 episodes each)",
+            y_label=f"Dec-Tiger h = {h}: mean return of the batch",
+            legend_width=1.7,
+            offset=(0.0, 3.7 * len(tiger_plots)),
+        )
+    settings = [(k, runs) for k, runs in experiment.items() if any(len(r["curve"]) for r in runs)]
+    if settings:
+        values = np.concatenate(
+            [r["curve"] for _, runs in settings for r in runs if len(r["curve"])]
+        )
+        lo, hi = float(values.min()), float(values.max())
+        longest = max(len(r["curve"]) for _, runs in settings for r in runs)
+        training_plots["box_pushing"] = Plot(
+            "training",
+            x_range=(0, max(longest - 1, 1)),
+            y_range=(lo - 0.05 * (hi - lo + 1e-9), hi + 0.05 * (hi - lo + 1e-9)),
+            x_label="training iteration (128 episodes each)",
+            y_label="box pushing: robot 1's mean return",
+            legend_width=1.7,
+        )
+    blueprint = figure_blueprint(
         rrb.Vertical(
             rrb.Horizontal(
-                rrb.Spatial2DView(origin="/belief", name="treasure hunter's belief b_t"),
-                rrb.Spatial2DView(origin="/box_pushing", name="box pushing episode"),
+                rrb.Spatial2DView(
+                    origin="/belief",
+                    name="the noisy treasure hunter's belief b_t (Def. 4.2)",
+                    visual_bounds=rrb.VisualBounds2D(x_range=[0.4, 2.6], y_range=[0.2, 2.6]),
+                ),
+                rrb.Spatial2DView(
+                    origin="/box_pushing",
+                    name="Figure 4.3's board: a box-pushing episode (random actions)",
+                    visual_bounds=rrb.VisualBounds2D(x_range=[0.3, 5.7], y_range=[0.3, 5.7]),
+                ),
             ),
             rrb.Horizontal(
-                rrb.TimeSeriesView(origin="/dec_tiger", name="Dec-Tiger independent learners"),
-                rrb.TimeSeriesView(origin="/training", name="box pushing: robot 1's return"),
+                rrb.Spatial2DView(
+                    origin="/dec_tiger",
+                    name="Dec-Tiger: independent learners",
+                    visual_bounds=plots_bounds(list(tiger_plots.values())),
+                ),
+                *(
+                    rrb.Spatial2DView(
+                        origin="/training",
+                        name="box pushing: credit assignment",
+                        visual_bounds=plot.bounds(),
+                    )
+                    for plot in training_plots.values()
+                ),
             ),
         ),
-        rrb.TimePanel(state="collapsed"),
+        timeline="step",
+        main_share=4.0,
     )
     rec = start_recording("gibbs_marl_chapter4", path, blueprint)
     states, actions, obs, beliefs, pomdp = belief
     centers = np.array([[c, r] for r, c in pomdp.mdp.states], dtype=float)
+    rec.log(
+        "belief/cells",
+        rr.Boxes2D(
+            centers=centers,
+            half_sizes=[[0.48, 0.48]] * 4,
+            colors=(200, 200, 200),
+            radii=rr.Radius.ui_points(1.0),
+        ),
+        static=True,
+    )
+    rec.log("belief/fill", rr.Transform3D(translation=[0.5, 0.5, 0.0]), static=True)
     for t, b in enumerate(beliefs):
         rec.set_time("step", sequence=t)
-        shade = (255 * (1 - b)).astype(np.uint8)
-        colors = np.stack([shade, shade, np.full(4, 255, np.uint8), np.full(4, 255, np.uint8)], 1)
+        fill = np.zeros((2, 2, 3), np.uint8)  # blue, brighter = more probable
+        for (r, c), p in zip(pomdp.mdp.states, b, strict=True):
+            fill[r - 1, c - 1] = (np.array([40, 90, 230]) * (0.15 + 0.85 * p)).astype(np.uint8)
+        rec.log("belief/fill", rr.Image(fill))
         rec.log(
-            "belief/cells",
-            rr.Boxes2D(
-                centers=centers,
-                half_sizes=[[0.48, 0.48]] * 4,
-                colors=colors,
-                labels=[f"{s}: {p:.3f}" for s, p in zip(pomdp.mdp.states, b, strict=True)],
+            "belief/labels",
+            rr.Points2D(
+                centers - [0.0, 0.3],
+                radii=0.0,
+                colors=(240, 240, 240),
+                labels=[f"{s}: b = {p:.3f}" for s, p in zip(pomdp.mdp.states, b, strict=True)],
+                show_labels=True,
             ),
         )
         rec.log(
             "belief/true_state",
-            rr.Points2D([centers[states[t]]], radii=0.08, colors=[[200, 30, 30]]),
+            rr.Points2D([centers[states[t]] + [0.0, 0.15]], radii=0.08, colors=[[230, 40, 40]]),
         )
     env = BoxPushingEnv(seed=3)
     env.reset()
     rng = np.random.default_rng(0)
+    edges = np.arange(env.size + 1) + 0.5
+    lines = [[[x, edges[0]], [x, edges[-1]]] for x in edges]
+    lines += [[[edges[0], y], [edges[-1], y]] for y in edges]
+    rec.log(
+        "box_pushing/grid",
+        rr.LineStrips2D(lines, colors=(90, 90, 90), radii=rr.Radius.ui_points(1.0)),
+        static=True,
+    )
     t = 0
     while True:
         rec.set_time("step", sequence=t)
@@ -478,49 +558,76 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
             "box_pushing/cells",
             rr.Boxes2D(
                 centers=np.array(cells, dtype=float),
-                half_sizes=[[0.45, 0.45]] * len(cells),
+                half_sizes=[[0.42, 0.42]] * len(cells),
                 colors=[palette[k] for k in kinds],
-                labels=kinds,
+                radii=rr.Radius.ui_points(2.5),
             ),
         )
+        robots = env.robots.astype(float)
         rec.log(
             "box_pushing/robots",
-            rr.Points2D(env.robots.astype(float), radii=0.3, labels=["1", "2"],
-                        colors=[[40, 90, 220], [220, 60, 160]]),
-        )  # fmt: skip
+            rr.Points2D(robots, radii=0.28, colors=[[40, 90, 220], [220, 60, 160]]),
+        )
+        rec.log(
+            "box_pushing/labels",
+            rr.Points2D(
+                np.concatenate([np.array(cells, dtype=float), robots]) - [0.0, 0.12],
+                radii=0.0,
+                colors=(245, 245, 245),
+                labels=kinds + ["R1", "R2"],
+                show_labels=True,
+            ),
+        )
         if not env.agents:
             break
         env.step({R1: int(rng.integers(4)), R2: int(rng.integers(4))})
         t += 1
-    for (h, seed), curve in tiger["learner_curves"].items():
-        rec.send_columns(
-            f"dec_tiger/h{h}/seed_{seed}",
-            indexes=[rr.TimeColumn("update", sequence=np.arange(len(curve)))],
-            columns=rr.Scalars.columns(scalars=curve),
-        )
-    for setting, runs in experiment.items():
-        for seed, run in enumerate(runs):
-            if len(run["curve"]) == 0:
-                continue
-            c = run["curve"]
-            rec.send_columns(
-                f"training/{setting.replace('+', '_')}/seed_{seed}",
-                indexes=[rr.TimeColumn("iteration", sequence=np.arange(len(c)))],
-                columns=rr.Scalars.columns(scalars=c),
-            )
-    rec.log(
-        "description",
-        rr.TextDocument(
-            "Chapter 4: the noisy treasure hunter's belief (Definition 4.2) along a sampled "
-            "episode (red dot: the true state), a box-pushing episode under random actions, and "
-            "learning curves (Dec-Tiger independent learners; box pushing, robot 1's mean return per"
-            " iteration of 128 episodes)."
-        ),
-        static=True,
-    )
+    for h, plot in tiger_plots.items():
+        plot.log_axes(rec)
+        for (hh, seed), curve in tiger["learner_curves"].items():
+            if hh == h:
+                plot.log_line(
+                    rec, f"seed_{seed}", np.arange(len(curve)), curve, series_colour(seed),
+                    f"learners, seed {seed}",
+                )  # fmt: skip
+        if h in tiger["values"]:
+            optimum = float(tiger["values"][h][0])
+            plot.log_line(
+                rec, "optimum", [0, len(curve) - 1], [optimum] * 2, PALETTE[-1],
+                f"optimum {optimum:.4f} (MAA*)", width=0.75,
+            )  # fmt: skip
+        plot.log_legend(rec)
+    for plot in training_plots.values():
+        plot.log_axes(rec)
+        for i, (setting, runs) in enumerate(settings):
+            for seed, run in enumerate(runs):
+                if len(run["curve"]) == 0:
+                    continue
+                c = run["curve"]
+                label = setting if seed == 0 else f"{setting} (seed {seed})"
+                plot.log_line(
+                    rec, f"{setting.replace('+', '_')}/seed_{seed}", np.arange(len(c)), c,
+                    series_colour(3 + i), label, width=1.5 if seed == 0 else 0.75,
+                )  # fmt: skip
+        plot.log_legend(rec)
+    log_description(rec, DESCRIPTION)
     rec.flush()
     rec.disconnect()
     return path
+
+
+DESCRIPTION = """# Chapter 4: partial observability and many agents
+
+Top left: the noisy treasure hunter's **belief** b_t (Definition 4.2) along a sampled episode,
+brighter blue = more probable, the red dot the true state; scrub `step` in the time panel.
+Top right: the box-pushing board of **Figure 4.3** (Example 4.1) through one episode of random
+actions: G the goal, b the small box, B the big box (two cells), R1 and R2 the robots.
+
+Bottom left: Dec-Tiger, two independent REINFORCE learners per horizon (one colour per seed,
+the same in both plots), the batch's mean return per update beside the exact optimum (grey).
+Bottom right: box pushing's credit-assignment experiment, robot 1's mean return per iteration
+for each reward setting (random, global, local, local + communication).
+"""
 
 
 def main(argv: list[str] | None = None) -> Checks:

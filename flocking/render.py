@@ -294,7 +294,7 @@ class Plot:
         if not self._legend:
             return
         x = self.width + self.legend_width / 2
-        y = -self.height + 0.1 + 0.32 * np.arange(len(self._legend))
+        y = -self.height + 0.05 + 0.42 * np.arange(len(self._legend))
         rec.log(
             f"{self.path}/legend",
             rr.Points2D(

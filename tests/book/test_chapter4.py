@@ -1,5 +1,7 @@
 """book/chapter4.py runs, pins every check (agreements and errata) and writes its recording."""
 
+from rerun.chunk import RrdReader
+
 import book.chapter4 as chapter4
 from book.common import recording_rows
 
@@ -45,9 +47,18 @@ def test_chapter4_checks_errata_table_and_recording(tmp_path, capsys):
     for setting in ("random", "global", "local", "local+comm"):
         assert any(line.split()[:1] == [setting] for line in out.splitlines())
     rows = recording_rows(path)
-    assert rows["/belief/cells"] == 7  # b_0 .. b_6
+    assert rows["/belief/cells"] == 1  # the grid, static; b_0 .. b_6 fill it step by step
     assert rows["/belief/true_state"] == 7
     assert rows["/box_pushing/robots"] >= 2
-    assert rows["/dec_tiger/h4/seed_0"] == 400 and rows["/dec_tiger/h3/seed_2"] == 400
-    assert "/training/local_comm/seed_0" in rows
+    assert rows["/belief/fill"] == 7 + 1 and rows["/belief/labels"] == 7  # + its placement
+    # the learning curves: static titled plots (seen on the step timeline), 400 updates a seed
+    (strips,) = [
+        row
+        for chunk in RrdReader(str(path)).stream().to_chunks()
+        if str(chunk.entity_path) == "/dec_tiger/h4/series/seed_0"
+        for row in chunk.to_record_batch().column("LineStrips2D:strips").to_pylist()
+    ]
+    assert len(strips[0]) == 400 and rows["/dec_tiger/h3/series/seed_2"] == 1
+    assert rows["/dec_tiger/h4/series/optimum"] == 1 and rows["/dec_tiger/h4/legend"] == 1
+    assert rows["/training/series/local_comm/seed_0"] == 1
     assert rows["/description"] == 1
