@@ -450,25 +450,26 @@ def variable_elimination(
     (whose own elimination order is then used, as the other inference routines accept one).
     ``query`` is a list of variables or a single one (``"A"``). ``order`` is the order in which the
     non-query, non-evidence variables are summed out (it may list the others too; they are
-    skipped); by default the model's own order (:func:`elimination_order`'s over the variables not
-    observed, found once per model and set of observed variables) without the query variables.
-    A query variable may not also be evidence. Evidence of probability zero is a ValueError (as in
-    every inference routine).
+    skipped). By default it is the model's own order over the variables not observed
+    (:func:`elimination_order`'s, found once per model and set of observed variables), in which
+    the query variables keep their axes instead of being summed out: each table then holds at most
+    the query variables beyond those it holds in the model's own pass. A query variable may not
+    also be evidence. Evidence of probability zero is a ValueError (as in every inference routine).
 
     Queries on the same model share what does not change between them (see
-    :class:`EliminationCache`); the answer is the same as the plain elimination's
+    :class:`EliminationCache`); the answer is the plain elimination's
     (:func:`_variable_elimination_plain`) up to rounding. For the single-variable marginals of
-    many variables, :func:`all_marginals` answers them all from one calibrated pass.
+    many variables at once, :func:`all_marginals` answers them all from one calibrated pass.
     """
     model = factors
     cache, factors, query, evidence, hidden = _query_inputs(model, query, evidence)
     own = _own_order(cache, model, factors, evidence)
-    if order is None:
-        order = [v for v in own if v in hidden]
-    else:
+    if order is not None:
         order = _check_order(order, hidden)
-    table = cache.query(factors, query, evidence, order, own)
+    table = cache.query(factors, query, evidence, order, own) if query else None
     if table is None:  # bounds too wide (or zeros) for the unchecked plan: the plain path
+        if order is None:
+            order = [v for v in own if v in hidden]
         return _eliminate_plainly(factors, cache, query, evidence, order)
     return _normalised(
         _Table(query, table, 0.0), cache.card, evidence, "variable elimination", cache.names
@@ -562,20 +563,27 @@ def _normalised(
 # -- the fast path: what every query on one model shares, worked out once ---------------------------
 #
 # A small model's single-variable query is mostly Python bookkeeping, not arithmetic: the 8 x 8
-# Ising grid's 63 steps build under 10^4 entries in all, microseconds of einsum each, while reading
-# the factors, finding the order and planning each step cost milliseconds a query. What depends only
-# on the model's factors and on which variables are observed is therefore worked out once per model
-# and kept in an :class:`EliminationCache`:
+# Ising grid's 64 steps build under 10^4 entries in all, microseconds of einsum each, while reading
+# the factors, finding the order and planning each step cost milliseconds a query (issue 12). What
+# depends only on the model's factors and on which variables are observed is therefore worked out
+# once per model and kept in an :class:`EliminationCache`:
 #
 # - the cardinalities, state names and each factor's log range r_f = log(max phi_f / min phi_f);
 # - for a list of factors, the elimination order over the free variables, once per set of observed
-#   variables (a GibbsDistribution keeps its own); a query's order is its restriction;
-# - per query, a *plan*: each step's einsum subscripts, the tables it reads and the power of two
-#   that rescales its result, if any (below). Running a plan is one einsum per step and nothing else;
-# - the messages of the model's own forward pass (no variable kept), for the latest evidence: a
-#   query whose first variable comes k-th in the order starts with the same k steps, so it reads
-#   those messages instead of redoing them (about half of all steps, over all single-variable
-#   queries).
+#   variables (a GibbsDistribution keeps its own);
+# - the plan of the model's *own pass* (every free variable summed out, in that order): each step's
+#   einsum subscripts, the tables it reads and the power of two that rescales its result, if any
+#   (below); and its results, for the latest evidence values, while they fit SHARED_PASS_ENTRIES;
+# - per query, a plan of the steps it does not share with the own pass. With the model's order
+#   (the default) those are the steps on the path from each query variable's step to the root of
+#   the elimination tree, run again with the query axes kept (:meth:`EliminationCache.path_plan`):
+#   15 steps on average on the 8 x 8 grid, instead of 64. With an order of the caller's, the
+#   query resumes the own pass after the steps the two orders begin with alike
+#   (:meth:`EliminationCache.plan`); so does a default query where the own pass is too large to
+#   keep.
+#
+# Running a plan is one einsum per step and nothing else: the plain path's per-step joins, scale
+# bookkeeping and checks (:func:`_eliminate`) are what the plan does once.
 #
 # Rescaling is planned, not measured. An entry of a table the plan builds is a sum, over S
 # configurations of the variables summed out so far, of products of scaled factor entries, each in
@@ -612,73 +620,115 @@ class _Step(NamedTuple):
 
 
 class _Plan(NamedTuple):
-    """The steps that answer one query, the last building the query's table; the first ``shared``
-    are also the first steps of the model's own forward pass."""
+    """The steps that answer one query after the first ``shared`` steps of the model's own pass
+    (the last step builds the query's table)."""
 
     steps: tuple[_Step, ...]
+    shared: int
     safe: bool  # every bound within the safe range: the plan may run unchecked
     entries: int  # entries of the tables its steps build
-    shared: int = 0
+    state: _State | None = None  # for the model's own pass: where its query plans resume
+
+
+class _State(NamedTuple):
+    """The symbolic tables of the model's own pass, slot by slot: the initial tables, then each
+    step's result."""
+
+    vars: list[tuple[Variable, ...]]
+    bounds: list[tuple[float, float]]  # log of the smallest and of the largest possible entry
+    reader: list[int | None]  # the step that reads each slot (None: none does)
+    eliminated: list[Variable]  # the variable each step sums out
+    safe_steps: int  # how many of its first steps are safe
+    parsed: list[Any]  # each step taken apart, once a path plan needs it (:func:`_parsed`)
 
 
 def _plan(
-    scopes: Sequence[tuple[Variable, ...]],
-    ranges: Sequence[float],
+    slot_vars: list[tuple[Variable, ...]],
+    bounds: list[tuple[float, float]],
+    live: Iterable[int],
     order: Sequence[Variable],
     query: tuple[Variable, ...],
     card: Mapping[Variable, int],
-) -> _Plan:
-    """The plan that sums ``order`` out of tables over ``scopes`` (log ranges ``ranges``) and
-    keeps ``query``: :func:`_eliminate`'s bookkeeping, done once and symbolically."""
-    slot_vars = list(scopes)
-    bounds = [(-r, 0.0) for r in ranges]  # log of the smallest and of the largest possible entry
-    live = dict.fromkeys(range(len(slot_vars)))
-    holding: dict[Variable, list[int]] = {}
-    for k, vs in enumerate(slot_vars):
-        for u in vs:
-            holding.setdefault(u, []).append(k)
+    reader: list[int | None] | None = None,
+) -> tuple[list[_Step], list[Variable], int, int]:
+    """Plan the elimination of ``order`` from the ``live`` slots of ``slot_vars`` (whose log
+    bounds are ``bounds``), keeping ``query``: :func:`_eliminate`'s bookkeeping, done once and
+    symbolically. Appends each step's slot to ``slot_vars`` and ``bounds`` (and, if given,
+    records in ``reader`` the step that reads each slot). Returns the steps, the variable each
+    sums out, how many of the first steps are safe, and the entries they build."""
+    live = dict.fromkeys(live)
+    holding: dict[Variable, dict[int, None]] = {}
+    for k in live:
+        for u in slot_vars[k]:
+            holding.setdefault(u, {})[k] = None
     steps: list[_Step] = []
-    safe, entries = True, 0
+    eliminated: list[Variable] = []
+    safe_steps, entries = -1, 0
 
     def step(ids: list[int], out: tuple[Variable, ...], log_summed: float) -> None:
-        nonlocal safe, entries
-        letters = dict(
-            zip(
-                _check_join([slot_vars[k] for k in ids], out, card),
-                string.ascii_letters,
-                strict=False,
-            )
-        )
-        spec = ",".join("".join(letters[u] for u in slot_vars[k]) for k in ids)
-        spec += "->" + "".join(letters[u] for u in out)
-        lo = sum(bounds[k][0] for k in ids)
-        hi = sum(bounds[k][1] for k in ids) + log_summed
-        safe = safe and -SAFE_LOG_RANGE <= lo and hi <= SAFE_LOG_RANGE
+        nonlocal safe_steps, entries
+        clique = _check_join([slot_vars[k] for k in ids], out, card)
+        letters = dict(zip(clique, string.ascii_letters, strict=False))
+        spec = ",".join(["".join([letters[u] for u in slot_vars[k]]) for k in ids])
+        spec += "->" + "".join([letters[u] for u in out])
+        lo = hi = 0.0
+        for k in ids:
+            lo += bounds[k][0]
+            hi += bounds[k][1]
+        hi += log_summed
         shift = 0
-        if safe and abs(lo + hi) / 2 > SAFE_LOG_DRIFT:  # recentre: multiply by 2^-shift
+        if safe_steps < 0 and not (-SAFE_LOG_RANGE <= lo and hi <= SAFE_LOG_RANGE):
+            safe_steps = len(steps)  # this step and all after it are unsafe
+        if safe_steps < 0 and abs(lo + hi) / 2 > SAFE_LOG_DRIFT:  # recentre: times 2^-shift
             shift = round((lo + hi) / 2 / _LOG2)
             lo, hi = lo - shift * _LOG2, hi - shift * _LOG2
+        if reader is not None:
+            for k in ids:
+                reader[k] = len(steps)
+            reader.append(None)
         steps.append(_Step(spec, tuple(ids), shift))
         slot_vars.append(out)
         bounds.append((lo, hi))
-        entries += math.prod(card[u] for u in out)
+        entries += math.prod([card[u] for u in out])
 
     for v in order:
         ids = sorted(holding.pop(v, ()))
         if not ids:
             continue
+        rest = {}
         for k in ids:
             del live[k]
             for u in slot_vars[k]:
                 if u != v:
-                    holding[u].remove(k)
-        rest = tuple(dict.fromkeys(u for k in ids for u in slot_vars[k] if u != v))
-        step(ids, rest, math.log(card[v]))
-        live[len(slot_vars) - 1] = None
+                    del holding[u][k]
+                    rest[u] = None
+        step(ids, tuple(rest), math.log(card[v]))
+        eliminated.append(v)
+        new = len(slot_vars) - 1
+        live[new] = None
         for u in rest:
-            holding[u].append(len(slot_vars) - 1)
+            holding[u][new] = None
     step(list(live), query, 0.0)  # the product of what is left, over the query
-    return _Plan(tuple(steps), safe, entries)
+    return steps, eliminated, len(steps) if safe_steps < 0 else safe_steps, entries
+
+
+def _parsed(
+    plan: _Plan, j: int, card: Mapping[Variable, int]
+) -> tuple[list[str], str, dict[Variable, str], str, int]:
+    """Step j of a model's own pass, taken apart: its inputs' subscripts, its result's, the letter
+    of each variable, the letters it leaves unused, and the size of its clique (kept in the plan's
+    state: every path plan reads the same steps)."""
+    parsed = plan.state.parsed
+    if parsed[j] is None:
+        spec, inputs, _ = plan.steps[j]
+        subs, out = spec.split("->")
+        subs = subs.split(",")
+        letter = {}
+        for k, sub in zip(inputs, subs, strict=True):
+            letter.update(zip(plan.state.vars[k], sub, strict=True))
+        spare = "".join(c for c in string.ascii_letters if c not in letter.values())
+        parsed[j] = (subs, out, letter, spare, math.prod([card[u] for u in letter]))
+    return parsed[j]
 
 
 def _run(steps: Sequence[_Step], slots: list[np.ndarray]) -> float:
@@ -732,6 +782,23 @@ class EliminationCache:
             _put(self._orders, observed, found, MAX_ORDERS)
         return found
 
+    def own_plan(self, observed: frozenset, own: Sequence[Variable]) -> _Plan:
+        """The plan of the model's own pass: every free variable summed out, in ``own``."""
+        key = ((), observed, tuple(own))
+        found = self._plans.get(key)
+        if found is None:
+            slot_vars = [tuple(u for u in vs if u not in observed) for vs in self.scopes]
+            bounds = [(-r, 0.0) for r in self.ranges]
+            reader: list[int | None] = [None] * len(slot_vars)
+            live = range(len(slot_vars))
+            steps, eliminated, safe, entries = _plan(
+                slot_vars, bounds, live, own, (), self.card, reader
+            )
+            state = _State(slot_vars, bounds, reader, eliminated, safe, [None] * len(steps))
+            found = _Plan(tuple(steps), 0, safe == len(steps), entries, state)
+            _put(self._plans, key, found, MAX_PLANS)
+        return found
+
     def plan(
         self,
         query: tuple[Variable, ...],
@@ -739,21 +806,80 @@ class EliminationCache:
         order: Sequence[Variable],
         own: Sequence[Variable],
     ) -> _Plan:
-        """The plan that sums ``order`` out given the ``observed`` variables, keeping ``query``,
-        sharing its first steps with the plan of the model's own ``own`` order."""
+        """The plan that sums ``order`` out given the ``observed`` variables, keeping ``query``:
+        it resumes the model's own pass (order ``own``) after the steps the two orders begin
+        with alike, which are the same steps on the same tables."""
         key = (query, observed, tuple(order))
         found = self._plans.get(key)
         if found is None:
-            scopes = [tuple(u for u in vs if u not in observed) for vs in self.scopes]
-            found = _plan(scopes, self.ranges, order, query, self.card)
-            if query or tuple(order) != tuple(own):
-                mine = self.plan((), observed, own, own).steps
-                shared = 0
-                while shared < len(found.steps) and shared < len(mine) - 1:
-                    if found.steps[shared] != mine[shared]:  # the same step on the same slots
-                        break
-                    shared += 1
-                found = found._replace(shared=shared)
+            state = self.own_plan(observed, own).state
+            k = 0
+            for a, b in zip(order, state.eliminated[:-1], strict=False):  # its last is the root's
+                if a != b:
+                    break
+                k += 1
+            first = len(self.scopes) + k  # the slots those k steps leave
+            live = [s for s in range(first) if state.reader[s] is None or state.reader[s] >= k]
+            steps, _, safe, _ = _plan(
+                state.vars[:first], state.bounds[:first], live, order[k:], query, self.card
+            )
+            found = _Plan(tuple(steps), k, state.safe_steps >= k and safe == len(steps), 0)
+            _put(self._plans, key, found, MAX_PLANS)
+        return found
+
+    def path_plan(
+        self, query: tuple[Variable, ...], observed: frozenset, own: Sequence[Variable]
+    ) -> _Plan:
+        """The plan that answers ``query`` from the whole of the model's own pass (order
+        ``own``), redoing only the steps that depend on a query variable.
+
+        In the own pass, step j sums X_j out of its inputs. Keep X_q instead (leave its axis in the
+        result) and that result carries one more axis; so does every later step that reads it,
+        up to the root: the path from q's step to the root of the elimination tree. Every other
+        step reads and builds exactly what it did in the own pass, so its result is reused. The
+        plan is those path steps, each the own step's einsum with the query axes appended to the
+        inputs and result that carry them (axes: the own table's, then the query variables it
+        carries, in query order); they sum out the same configurations or fewer, so the own
+        pass's bounds and rescaling hold for them too. Tables grow by the query variables only.
+        """
+        key = (query, observed, None)
+        found = self._plans.get(key)
+        if found is None:
+            mine = self.own_plan(observed, own)
+            state, n = mine.state, len(mine.steps)
+            wanted = dict.fromkeys(query)
+            first = len(self.scopes) + n  # the query's own tables come after the whole pass
+            at = {v: j for j, v in enumerate(state.eliminated)}
+            carried: dict[int, tuple[Variable, ...]] = {}  # own slot -> query axes its twin adds
+            twin: dict[int, int] = {}  # own slot -> the slot of its twin in the query's run
+            steps: list[_Step] = []
+            for j in range(min(at[q] for q in query), n):
+                spec, inputs, shift = mine.steps[j]
+                v = state.eliminated[j] if j < len(state.eliminated) else None
+                if v not in wanted and not any(k in twin for k in inputs):
+                    continue  # the own step's result serves as it is
+                result = len(self.scopes) + j
+                extra = {u for k in inputs for u in carried.get(k, ())}
+                if v in wanted:
+                    extra.add(v)
+                axes = tuple(u for u in wanted if u in extra)
+                subs, out, letter, spare, size = _parsed(mine, j, self.card)
+                new = [u for u in axes if u not in letter]
+                size *= math.prod([self.card[u] for u in new])
+                if len(new) > len(spare) or size > MAX_TABLE_ENTRIES:
+                    scopes = [state.vars[k] + carried.get(k, ()) for k in inputs]
+                    _check_join(scopes, state.vars[result] + axes, self.card)  # says why
+                if new:
+                    letter = {**letter, **dict(zip(new, spare, strict=False))}
+                subs = [
+                    sub + "".join(letter[u] for u in carried.get(k, ()))
+                    for k, sub in zip(inputs, subs, strict=True)
+                ]
+                spec = ",".join(subs) + "->" + out + "".join(letter[u] for u in axes)
+                steps.append(_Step(spec, tuple(twin.get(k, k) for k in inputs), shift))
+                twin[result] = first + len(steps) - 1
+                carried[result] = axes
+            found = _Plan(tuple(steps), n, mine.safe, 0)
             _put(self._plans, key, found, MAX_PLANS)
         return found
 
@@ -762,17 +888,24 @@ class EliminationCache:
         factors: Sequence[Factor],
         query: tuple[Variable, ...],
         evidence: Mapping[Variable, int],
-        order: Sequence[Variable],
+        order: Sequence[Variable] | None,
         own: Sequence[Variable],
     ) -> np.ndarray | None:
         """The unnormalised table over ``query`` (axes in that order) that summing ``order`` out
-        leaves, or None where the plan is not safe to run unchecked."""
+        leaves (None: the model's own order, by :meth:`path_plan` where the own pass is small
+        enough to keep), or None where the plan is not safe to run unchecked."""
         observed = frozenset(evidence)
-        plan = self.plan(query, observed, order, own)
+        if order is not None:
+            plan = self.plan(query, observed, order, own)
+        elif self.own_plan(observed, own).entries <= SHARED_PASS_ENTRIES:
+            plan = self.path_plan(query, observed, own)
+        else:
+            wanted = set(query)
+            plan = self.plan(query, observed, [v for v in own if v not in wanted], own)
         if not plan.safe:
             return None
         slots = self._shared(factors, evidence, observed, own, plan.shared)
-        _run(plan.steps[plan.shared :], slots)
+        _run(plan.steps, slots)
         return slots[-1]
 
     def _shared(
@@ -787,7 +920,7 @@ class EliminationCache:
         key = frozenset(evidence.items())
         if self._pass is None or self._pass[0] != key:
             initial = [t.values for t in _tables(factors, evidence)]
-            self._pass = (key, self.plan((), observed, own, own), initial)
+            self._pass = (key, self.own_plan(observed, own), initial)
         _, mine, slots = self._pass
         n = len(self.scopes) + k
         done = len(slots) - len(self.scopes)

@@ -86,9 +86,10 @@ def triangle_grid(n: int, seed: int = 0) -> pgm.GibbsDistribution:
     return pgm.GibbsDistribution(factors)
 
 
-def bench_elimination() -> None:
-    _bench_elimination(pgm.ising_grid(8, 8, coupling=0.4, field=0.1), "8x8 Ising grid")
+def bench_elimination() -> dict[str, float]:
+    ising = _bench_elimination(pgm.ising_grid(8, 8, coupling=0.4, field=0.1), "8x8 Ising grid")
     _bench_elimination(triangle_grid(6), "6x6 grid of three-variable factors")
+    return ising
 
 
 def bench_junction_tree() -> None:
@@ -141,10 +142,10 @@ def _bench_junction_tree(model: pgm.GibbsDistribution, label: str) -> None:
     )
 
 
-def _bench_elimination(model: pgm.GibbsDistribution, label: str) -> None:
+def _bench_elimination(model: pgm.GibbsDistribution, label: str) -> dict[str, float]:
+    """Every single-variable marginal, pgmpy's way and ours; returns the times (seconds)."""
     from pgmpy.inference import VariableElimination
 
-    factors = model.factors
     ve = VariableElimination(to_pgmpy(model))
 
     def pgmpy_all():
@@ -154,14 +155,30 @@ def _bench_elimination(model: pgm.GibbsDistribution, label: str) -> None:
             out[v] = q.values / q.values.sum()
         return out
 
+    def queries(fresh: bool):
+        """Every single-variable query through pgm.variable_elimination (on a list of factors) and
+        through GibbsDistribution.marginal; ``fresh``: on a new copy of the model, so that the
+        first query finds its order and every query plans its steps (cold caches)."""
+        m = _copy(model) if fresh else model
+        factors = list(m.factors)
+        t = time.perf_counter()
+        by_list = {v: pgm.variable_elimination(factors, [v]) for v in m.variables}
+        t_list = time.perf_counter() - t
+        t = time.perf_counter()
+        by_model = {v: m.marginal([v]) for v in m.variables}
+        t_model = time.perf_counter() - t
+        return (t_list, t_model), (by_list, by_model)
+
     t_pgmpy, ref = best_of(pgmpy_all, 2)
-    t_ours, ours = best_of(
-        lambda: {v: pgm.variable_elimination(factors, [v]) for v in model.variables}
-    )
-    t_model, by_model = best_of(lambda: {v: model.marginal([v]) for v in model.variables})
-    t_all, both = best_of(lambda: pgm.all_marginals(factors))
+    (cold_list, cold_model), _ = queries(fresh=True)
+    warm = [queries(fresh=False) for _ in range(3)]
+    t_ours = min(w[0][0] for w in warm)
+    t_model = min(w[0][1] for w in warm)
+    ours, by_model = warm[-1][1]
+    t_all, both = best_of(lambda: pgm.all_marginals(model.factors))
+    t_batch, batch = best_of(lambda: model.marginals())
     err = max(
-        max(np.abs(r[v].values - ref[v]).max() for r in (ours, by_model, both))
+        max(np.abs(r[v].values - ref[v]).max() for r in (ours, by_model, both, batch))
         for v in model.variables
     )
     assert err < 1e-9, f"marginals disagree with pgmpy by {err}"
@@ -169,15 +186,103 @@ def _bench_elimination(model: pgm.GibbsDistribution, label: str) -> None:
     print(f"{label}, all {n} single-variable marginals (results agree to {err:.1e})")
     print(f"  pgmpy VariableElimination, {n} queries   {t_pgmpy * 1e3:9.1f} ms")
     print(
-        f"  pgm.variable_elimination, {n} queries    {t_ours * 1e3:9.1f} ms   {t_pgmpy / t_ours:6.1f}x pgmpy   (an order found per query, as pgmpy does)"
+        f"  pgm.variable_elimination, {n} queries    {t_ours * 1e3:9.1f} ms   "
+        f"{t_pgmpy / t_ours:6.1f}x pgmpy   (cached order and plans; "
+        f"{cold_list * 1e3:.1f} ms = {t_pgmpy / cold_list:.1f}x on a new model)"
     )
     print(
         f"  GibbsDistribution.marginal, {n} queries  {t_model * 1e3:9.1f} ms   "
-        f"{t_pgmpy / t_model:6.1f}x pgmpy   (the model's order, found once)"
+        f"{t_pgmpy / t_model:6.1f}x pgmpy   (cached order and plans; "
+        f"{cold_model * 1e3:.1f} ms = {t_pgmpy / cold_model:.1f}x on a new model)"
     )
     print(
         f"  pgm.all_marginals (one two-pass run)    {t_all * 1e3:9.1f} ms   {t_pgmpy / t_all:6.1f}x pgmpy"
     )
+    print(
+        f"  GibbsDistribution.marginals (batch)     {t_batch * 1e3:9.1f} ms   "
+        f"{t_pgmpy / t_batch:6.1f}x pgmpy"
+    )
+    return {
+        "pgmpy": t_pgmpy,
+        "list": t_ours,
+        "list_cold": cold_list,
+        "model": t_model,
+        "model_cold": cold_model,
+        "batch": t_batch,
+    }
+
+
+def _copy(model: pgm.GibbsDistribution) -> pgm.GibbsDistribution:
+    """The same model with new Factor objects (so no cache of the original applies)."""
+    if isinstance(model, pgm.GridMRF):
+        return pgm.GridMRF(model.unary, model.horizontal, model.vertical)
+    return pgm.GibbsDistribution(
+        [pgm.Factor(f.variables, f.cardinality, f.values) for f in model.factors]
+    )
+
+
+#: Issue 12's rows: (measure, key of our time, aim as a ratio to pgmpy).
+ISSUE_12 = [
+    ("8x8 Ising, 64 single-variable queries, `pgm.variable_elimination`", "list", 10.0),
+    ("same through `GibbsDistribution.marginal` (order cached)", "model", 20.0),
+]
+ISSUE_12_JSON = "runs/bench/pgm_issue12.json"
+
+
+def issue_12_table(times: dict[str, float]) -> list[dict]:
+    """Print issue 12's rows (measured above, in this process) and write them to ISSUE_12_JSON."""
+    rows = []
+    print("| measure | ours | pgmpy | ratio | aim | met? |")
+    print("|---|---|---|---|---|---|")
+    for measure, key, aim in ISSUE_12:
+        ours, ref = times[key], times["pgmpy"]
+        ratio = ref / ours
+        print(
+            f"| {measure} | {ours * 1e3:.1f} ms | {ref * 1e3:.1f} ms | {ratio:.1f}x | "
+            f">= {aim:g}x | {'yes' if ratio >= aim else 'NO'} |"
+        )
+        rows.append(
+            {
+                "measure": measure,
+                "ours_ms": round(ours * 1e3, 3),
+                "reference_ms": round(ref * 1e3, 3),
+                "ratio": round(ratio, 2),
+                "aim": aim,
+                # the same 64 queries on a new copy of the model (order found, steps planned)
+                "ours_cold_ms": round(times[key + "_cold"] * 1e3, 3),
+                "ratio_cold": round(ref / times[key + "_cold"], 2),
+            }
+        )
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.path.join(root, ISSUE_12_JSON)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(rows, f, indent=1)
+    print(f"(written to {ISSUE_12_JSON}; cold = the same queries on a new copy of the model)")
+    return rows
+
+
+def profile_issue_12(top: int = 12) -> None:
+    """Where the time of issue 12's two rows goes: cProfile's top functions, warm caches."""
+    import cProfile
+    import pstats
+
+    model = pgm.ising_grid(8, 8, coupling=0.4, field=0.1)
+    factors = list(model.factors)
+    for label, fn in (
+        (
+            "pgm.variable_elimination",
+            lambda: [pgm.variable_elimination(factors, [v]) for v in model.variables],
+        ),
+        ("GibbsDistribution.marginal", lambda: [model.marginal([v]) for v in model.variables]),
+    ):
+        fn()  # fill the caches
+        prof = cProfile.Profile()
+        prof.enable()
+        fn()
+        prof.disable()
+        print(f"-- profile: 64 queries through {label} (warm), top {top} by own time")
+        pstats.Stats(prof).sort_stats("tottime").print_stats(top)
 
 
 _PGMPY_CHILD = r"""
@@ -324,7 +429,11 @@ def bench_checkerboard_512() -> None:
 def main() -> None:
     resource.setrlimit(resource.RLIMIT_CORE, (0, 0))
     print("== exact inference ==")
-    bench_elimination()
+    ising = bench_elimination()
+    print("\n== issue 12: single-query elimination against pgmpy (8x8 Ising, this process) ==")
+    issue_12_table(ising)
+    if "--profile" in sys.argv:
+        profile_issue_12()
     print("\n== junction trees against pgmpy's BeliefPropagation ==")
     bench_junction_tree()
     print("\n== Gibbs sampling against pgmpy ==")

@@ -254,3 +254,54 @@ def test_weakly_coupled_long_chain_would_overflow_without_recentring():
         plain = _variable_elimination_plain(g.factors, [v])
         assert np.allclose(got.values, plain.values, rtol=1e-12)
     assert all(p.safe for p in plans(g.factors))
+
+
+def test_queries_on_a_model_of_several_components():
+    """Each component's pass ends in its own total; a query carries its axes up one of them."""
+    factors, card = random_model(5, n_vars=4, n_factors=5, max_arity=3)
+    other = [
+        Factor(["Y0", "Y1"], [2, 3], np.arange(1.0, 7.0).reshape(2, 3)),
+        Factor(["Y1", "Y2"], [3, 2], np.arange(2.0, 8.0).reshape(3, 2)),
+    ]
+    both, card = factors + other, card | {"Y0": 2, "Y1": 3, "Y2": 2}
+    for query in (["Y1"], ["X0"], ["Y2", "X3"], ["X1", "Y0", "X2"]):
+        got = variable_elimination(both, query)
+        assert got.variables == tuple(query)
+        assert np.allclose(got.values, brute_query(both, card, query), rtol=1e-10, atol=0)
+    got = variable_elimination(both, ["X0"], {"Y1": 2})
+    assert np.allclose(got.values, brute_query(both, card, ["X0"], {"Y1": 2}), rtol=1e-10)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_query_variables_on_one_path_to_the_root(seed):
+    """Two or three query variables where one's step feeds the other's: axes carried together."""
+    factors, card = random_model(seed + 60, n_vars=7, n_factors=9, max_arity=3)
+    names = list(card)
+    for query in itertools.islice(itertools.permutations(names, 2), 0, None, 5):
+        got = variable_elimination(factors, list(query))
+        assert np.allclose(got.values, brute_query(factors, card, list(query)), rtol=1e-10)
+    triple = names[-3:]
+    got = variable_elimination(factors, triple, {names[0]: 1})
+    assert np.allclose(got.values, brute_query(factors, card, triple, {names[0]: 1}), rtol=1e-10)
+
+
+def test_without_the_kept_pass_queries_resume_from_its_first_steps(monkeypatch):
+    """A model whose own pass is too large to keep: each query runs the steps its order shares
+    with the own pass itself, then its own; the answers are the same."""
+    monkeypatch.setattr(elimination, "SHARED_PASS_ENTRIES", 0)
+    factors, card = random_model(21)
+    for evidence in ({}, {"X4": 1}):
+        for q in card:
+            if q in evidence:
+                continue
+            got = variable_elimination(factors, [q], evidence)
+            assert np.allclose(got.values, brute_query(factors, card, [q], evidence), rtol=1e-10)
+    kept = plans(factors)
+    assert any(p.shared for p in kept if p.state is None)  # resumed plans did start part-way
+    assert _cache_of(factors, factors)._pass[2][len(factors) :] == []  # and nothing was kept
+
+
+def test_too_wide_a_query_is_refused_by_name():
+    g = ising_grid(6, 6)
+    with pytest.raises(ValueError, match="induced width is too large"):
+        variable_elimination(g.factors, list(g.variables)[:30])
