@@ -15,6 +15,14 @@ and the ratio, the physics substeps each uses, and memory per environment: the p
 of a fresh process running that point, less the same process's resident set after imports, over
 n_envs (includes allocator slack; meaningful at 1024+ environments).
 
+Issue 12 adds, in the same run: the fused world step against the plain one it replaces
+(``World.fused``), the simple scheme against the Gibbs scheme at 8192 environments (time per step
+and peak resident set), where each step's time goes (world, LIDAR, distances, rewards,
+observation; thread CPU time, so other processes on the machine count less), and the issue's
+table in its own form, written to ``runs/bench/flocking_issue12.json`` (``bench_zz_issue12.py``
+prints it with the pgm rows). ``--repeat R`` (default 2) keeps each point's best of R runs, for
+ours and VMAS alike.
+
 Each point runs in its own subprocess (clean memory figures; no allocator state carried over),
 timed for a few dozen steps or about ``BUDGET_S`` seconds, whichever comes first, after a warm-up
 step. Throughput on this shared 2-core machine varies by ±20 % between runs.
@@ -24,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -33,6 +42,11 @@ SIZES = [(10, 10), (30, 50)]
 N_ENVS = [1, 64, 1024, 4096]
 MAX_STEPS = 40
 BUDGET_S = 6.0
+# ours: FlockingEnv(reward="simple"), fused world step (the default); ours-plain: the same with the
+# plain world step (World.fused = False); gibbs: FlockingEnv(reward="gibbs"), discrete actions.
+OURS = ("ours", "ours-plain", "gibbs")
+GIBBS_ENVS = 8192  # issue 12's simple-vs-Gibbs point (10 robots, 10 obstacles)
+ISSUE_12_JSON = "runs/bench/flocking_issue12.json"
 
 
 def _rss_kb() -> int:
@@ -50,7 +64,15 @@ def _time_steps(step, budget: float) -> tuple[float, int]:
     return time.perf_counter() - t0, n
 
 
-def child(impl: str, n_agents: int, n_obstacles: int, n_envs: int, threads: int, budget: float):
+def child(
+    impl: str,
+    n_agents: int,
+    n_obstacles: int,
+    n_envs: int,
+    threads: int,
+    budget: float,
+    parts: bool = False,
+):
     import torch
 
     torch.set_num_threads(threads)
@@ -60,16 +82,25 @@ def child(impl: str, n_agents: int, n_obstacles: int, n_envs: int, threads: int,
         import flocking  # noqa: F401
     base = _rss_kb()
     g = torch.Generator().manual_seed(0)
-    if impl == "ours":
+    if impl in OURS:
         from flocking import FlockingConfig, FlockingEnv
 
         cfg = FlockingConfig(n_agents=n_agents, n_obstacles=n_obstacles)
-        env = FlockingEnv(cfg, n_envs=n_envs, reward="simple", seed=0)
+        scheme = "gibbs" if impl == "gibbs" else "simple"
+        env = FlockingEnv(cfg, n_envs=n_envs, reward=scheme, seed=0)
+        env.world.fused = impl != "ours-plain"
         env.reset()
         substeps = cfg.substeps
 
-        def step():
-            env.step(torch.rand(n_envs, n_agents, 2, generator=g) * 6 - 3)
+        if scheme == "gibbs":  # discrete actions; the env passes their one-hots on as A_j
+
+            def step():
+                env.step(torch.randint(0, env.n_actions, (n_envs, n_agents), generator=g))
+
+        else:
+
+            def step():
+                env.step(torch.rand(n_envs, n_agents, 2, generator=g) * 6 - 3)
 
     else:
         import warnings
@@ -96,39 +127,176 @@ def child(impl: str, n_agents: int, n_obstacles: int, n_envs: int, threads: int,
 
     seconds, n = _time_steps(step, budget)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
-    print(
-        json.dumps(
-            {
-                "rate": n_envs * n_agents * n / seconds,
-                "steps": n,
-                "substeps": substeps,
-                "mem_per_env_kib": max(peak - base, 0) / n_envs,
-            }
-        )
-    )
+    out = {
+        "rate": n_envs * n_agents * n / seconds,
+        "ms_per_step": 1e3 * seconds / n,
+        "steps": n,
+        "substeps": substeps,
+        "mem_per_env_kib": max(peak - base, 0) / n_envs,
+        "peak_rss_mib": peak / 1024,
+        "base_rss_mib": base / 1024,
+    }
+    if parts and impl in OURS:
+        out["parts"] = _parts(env, step, n_envs, n_agents)
+    print(json.dumps(out))
 
 
-def run_point(impl: str, n_agents: int, n_obstacles: int, n_envs: int, threads: int, budget):
+def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
+    """Where one step's time goes: ms of thread CPU per part, each part timed on a fixed state.
+
+    ``step`` is timed the same way (fresh random actions); its parts are the world step (one
+    fixed random action, from the state reached), the LIDAR, the pairwise distances, the reward
+    scheme and the observation at that state. "other" in the printout is the rest of ``step``:
+    action checks and look-ups, the info dict, and the world's extra work on the actions drawn.
+    """
+    import torch
+
+    acc = torch.rand(n_envs, n_agents, 2, generator=torch.Generator().manual_seed(1)) * 6 - 3
+    dist, nbrs = env._distances()
+    inputs = env._reward_inputs(acc, torch.zeros(n_envs, n_agents, dtype=torch.bool), dist, nbrs)
+    w = env.world
+    state = (w.positions, w.velocities, w.target_pos, w.target_vel)
+
+    def world():
+        w.positions, w.velocities, w.target_pos, w.target_vel = state
+        w.step(acc)
+
+    reps = max(2, min(50, 20_000 // n_envs))
+    parts = {
+        "step": step,
+        "world": world,
+        "lidar": env._sense,
+        "distances": env._distances,
+        "rewards": lambda: env.reward_scheme(inputs),
+        "observation": lambda: env._observe(dist, nbrs),
+    }
+    out = {}
+    for name, fn in parts.items():
+        fn()
+        best = float("inf")
+        for _ in range(3):
+            t0 = time.thread_time()
+            for _ in range(reps):
+                fn()
+            best = min(best, (time.thread_time() - t0) / reps)
+        out[name] = 1e3 * best
+    world()  # leave the world where it was
+    return out
+
+
+def run_point(
+    impl: str,
+    n_agents: int,
+    n_obstacles: int,
+    n_envs: int,
+    threads: int,
+    budget,
+    repeat: int = 1,
+    parts: bool = False,
+):
+    """One point in fresh subprocesses; the best of ``repeat`` runs (highest rate)."""
     cmd = [sys.executable, __file__, "--child", impl, str(n_agents), str(n_obstacles)]
     cmd += [str(n_envs), "--threads", str(threads), "--budget", str(budget)]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
-    if res.returncode != 0:
-        raise RuntimeError(
-            f"{impl} {n_agents}/{n_obstacles}/{n_envs} failed:\n{res.stderr[-2000:]}"
+    if parts:
+        cmd.append("--parts")
+    best = None
+    for _ in range(max(1, repeat)):
+        res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+        if res.returncode != 0:
+            raise RuntimeError(
+                f"{impl} {n_agents}/{n_obstacles}/{n_envs} failed:\n{res.stderr[-2000:]}"
+            )
+        got = json.loads(res.stdout.strip().splitlines()[-1])
+        if best is None or got["rate"] > best["rate"]:
+            best = got
+    return best
+
+
+def _rate(x: float) -> str:
+    return f"{x / 1e6:.2f} M agent-steps/s" if x >= 1e6 else f"{x / 1e3:.0f} k agent-steps/s"
+
+
+def issue_12_rows(pts: dict, plain: dict, gibbs: dict | None) -> list[dict]:
+    """Issue 12's flocking rows from this run's points, in the issue's order and wording."""
+    rows = []
+    for (n, o, e), aim, what in (
+        ((10, 10, 1024), 50, "FlockingEnv simple, 10 robots / 10 obstacles, 1024 envs"),
+        ((10, 10, 4096), 50, "same, 4096 envs"),
+        ((10, 10, 64), 30, "same, 64 envs"),
+        ((30, 50, 1024), 50, "FlockingEnv, 30 / 50, 1024 envs"),
+    ):
+        if (n, o, e) not in pts or pts[n, o, e][1] is None:
+            continue
+        ours, ref = pts[n, o, e]
+        ratio = ours["rate"] / ref["rate"]
+        row = {
+            "measure": what,
+            "ours": _rate(ours["rate"]),
+            "reference": f"VMAS flocking {_rate(ref['rate'])}",
+            "ratio": round(ratio, 1),
+            "aim": f"{'keep ' if (n, o) == (30, 50) else ''}>= {aim}x",
+            "met": bool(ratio >= aim),
+            "ours_rate": ours["rate"],
+            "reference_rate": ref["rate"],
+        }
+        if (n, o, e) in plain:
+            row["fused_over_plain"] = round(ours["rate"] / plain[n, o, e]["rate"], 2)
+        rows.append(row)
+    if gibbs is not None:
+        s, g = gibbs["simple"], gibbs["gibbs"]
+        t_ratio = g["ms_per_step"] / s["ms_per_step"]
+        m_ratio = g["peak_rss_mib"] / s["peak_rss_mib"]
+        rows.append(
+            {
+                "measure": f"{gibbs['n_envs']} envs x 10 robots, per step: simple vs Gibbs scheme",
+                "ours": (
+                    f"{s['ms_per_step']:.0f} ms vs {g['ms_per_step']:.0f} ms; peak RSS "
+                    f"{s['peak_rss_mib']:.0f} vs {g['peak_rss_mib']:.0f} MiB"
+                ),
+                "reference": "-",
+                "ratio": round(t_ratio, 2),
+                "memory_ratio": round(m_ratio, 2),
+                "aim": "Gibbs <= 2x simple, memory <= 1.5x",
+                "met": bool(t_ratio <= 2.0 and m_ratio <= 1.5),
+                "time_met": bool(t_ratio <= 2.0),
+                "memory_met": bool(m_ratio <= 1.5),
+            }
         )
-    return json.loads(res.stdout.strip().splitlines()[-1])
+    return rows
+
+
+def print_issue_12(rows: list[dict]) -> None:
+    print("| measure | ours | reference | ratio now | aim | met? |")
+    print("|---|---|---|---|---|---|")
+    for r in rows:
+        ratio = f"{r['ratio']:.1f}x" if r["reference"] != "-" else f"Gibbs {r['ratio']:.2f}x"
+        if "memory_ratio" in r:
+            ratio += f", memory {r['memory_ratio']:.2f}x"
+        met = "yes" if r["met"] else "NO"
+        print(f"| {r['measure']} | {r['ours']} | {r['reference']} | {ratio} | {r['aim']} | {met} |")
+
+
+def print_parts(label: str, point: dict) -> None:
+    p = point.get("parts")
+    if not p:
+        return
+    rest = p["step"] - sum(v for k, v in p.items() if k != "step")
+    cells = "  ".join(f"{k} {v:.2f}" for k, v in p.items() if k != "step")
+    print(f"  {label:<28} step {p['step']:.2f} ms = {cells}  other {rest:.2f}")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--budget", type=float, default=BUDGET_S)
+    ap.add_argument("--repeat", type=int, default=2, help="best of R runs per point (default 2)")
     ap.add_argument("--quick", action="store_true", help="1 and 64 envs, short budget")
     ap.add_argument("--child", nargs=4, metavar=("IMPL", "N", "O", "E"))
+    ap.add_argument("--parts", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         impl, n, o, e = args.child
-        child(impl, int(n), int(o), int(e), args.threads, args.budget)
+        child(impl, int(n), int(o), int(e), args.threads, args.budget, args.parts)
         return
     try:
         import vmas  # noqa: F401
@@ -138,7 +306,11 @@ def main() -> None:
         have_vmas = False
     envs = [1, 64] if args.quick else N_ENVS
     budget = 1.0 if args.quick else args.budget
-    print(f"FlockingEnv vs VMAS flocking, CPU, torch threads = {args.threads}, random actions")
+    repeat = 1 if args.quick else args.repeat
+    print(
+        f"FlockingEnv vs VMAS flocking, CPU, torch threads = {args.threads}, random actions, "
+        f"best of {repeat} run(s) per point"
+    )
     if not have_vmas:
         print("VMAS is not importable (pip install vmas==1.5.2, the 'bench' extra): ours only")
     head = f"{'robots/obst':>11} {'envs':>5} | {'ours agent-steps/s':>18} {'sub':>3} {'KiB/env':>8}"
@@ -146,20 +318,74 @@ def main() -> None:
         head += f" | {'VMAS agent-steps/s':>18} {'sub':>3} {'KiB/env':>8} | {'ratio':>6}"
     print(head)
     t_start = time.perf_counter()
+    pts: dict = {}
+    profiled = {(10, 10, 64), (10, 10, 1024), (10, 10, 4096), (30, 50, 1024)}
     for n_agents, n_obstacles in SIZES:
         for n_envs in envs:
-            ours = run_point("ours", n_agents, n_obstacles, n_envs, args.threads, budget)
+            key = (n_agents, n_obstacles, n_envs)
+            run = (n_agents, n_obstacles, n_envs, args.threads, budget, repeat)
+            ours = run_point("ours", *run, parts=key in profiled)
             line = (
                 f"{n_agents:>5}/{n_obstacles:<5} {n_envs:>5} | {ours['rate']:>18,.0f} "
                 f"{ours['substeps']:>3} {ours['mem_per_env_kib']:>8.1f}"
             )
+            ref = None
             if have_vmas:
-                ref = run_point("vmas", n_agents, n_obstacles, n_envs, args.threads, budget)
+                ref = run_point("vmas", *run)
                 line += (
                     f" | {ref['rate']:>18,.0f} {ref['substeps']:>3} "
                     f"{ref['mem_per_env_kib']:>8.1f} | {ours['rate'] / ref['rate']:>5.1f}x"
                 )
+            pts[key] = (ours, ref)
             print(line, flush=True)
+
+    print("\nWhat the fused world step bought (issue 12): the same env, World.fused True / False")
+    plain: dict = {}
+    for key in sorted(k for k in pts if k[2] > 1):
+        n_agents, n_obstacles, n_envs = key
+        plain[key] = run_point(
+            "ours-plain", n_agents, n_obstacles, n_envs, args.threads, budget, repeat
+        )
+        fused = pts[key][0]["rate"]
+        print(
+            f"  {n_agents:>3}/{n_obstacles:<3} {n_envs:>5} envs: fused {fused:>12,.0f}  plain "
+            f"{plain[key]['rate']:>12,.0f} agent-steps/s  -> {fused / plain[key]['rate']:.2f}x",
+            flush=True,
+        )
+
+    n_gibbs = 256 if args.quick else GIBBS_ENVS
+    print(f"\nSimple vs Gibbs scheme, {n_gibbs} envs x 10 robots / 10 obstacles (issue 12)")
+    gibbs = {"n_envs": n_gibbs}
+    for impl, label in (("ours", "simple"), ("gibbs", "gibbs")):
+        gibbs[label] = run_point(impl, 10, 10, n_gibbs, args.threads, budget, repeat, parts=True)
+        g = gibbs[label]
+        print(
+            f"  {label:<6} {g['ms_per_step']:8.1f} ms/step  peak RSS {g['peak_rss_mib']:6.0f} MiB "
+            f"(after imports {g['base_rss_mib']:.0f} MiB)",
+            flush=True,
+        )
+    print(
+        f"  Gibbs / simple: time {gibbs['gibbs']['ms_per_step'] / gibbs['simple']['ms_per_step']:.2f}x"
+        f", peak RSS {gibbs['gibbs']['peak_rss_mib'] / gibbs['simple']['peak_rss_mib']:.2f}x"
+    )
+
+    print("\nWhere each step's time goes (ms of thread CPU; each part on a fixed state)")
+    for key in sorted(profiled):
+        if key in pts:
+            print_parts(f"simple {key[0]}/{key[1]}, {key[2]} envs", pts[key][0])
+    for label in ("simple", "gibbs"):
+        print_parts(f"{label} 10/10, {n_gibbs} envs", gibbs[label])
+
+    print("\nIssue 12, flocking rows (this run):")
+    rows = issue_12_rows(pts, plain, None if args.quick else gibbs)
+    print_issue_12(rows)
+    if not args.quick:
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+        path = os.path.join(root, ISSUE_12_JSON)
+        os.makedirs(os.path.dirname(path), exist_ok=True)
+        with open(path, "w") as f:
+            json.dump(rows, f, indent=1)
+        print(f"(written to {ISSUE_12_JSON})")
     print(f"total {time.perf_counter() - t_start:.0f} s")
 
 
