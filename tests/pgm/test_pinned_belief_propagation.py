@@ -1,0 +1,138 @@
+"""belief_propagation's iterates against a slow oracle, and values survivors changed (issue 15).
+
+The fixed point of BP does not depend on the schedule's bookkeeping, so mutants of the incremental
+sums of the sequential schedule, of the zero counts and of the initial messages survived the tests
+that only look at converged results. Here the beliefs after a fixed number of iterations, before
+convergence, are compared with a plain sum-product written over dicts in probability space (where
+zeros need no special care), for both schedules, on loopy models with zeros.
+"""
+
+import itertools
+import re
+import warnings
+
+import numpy as np
+import pytest
+
+from pgm import Factor
+from pgm.inference.belief_propagation import belief_propagation
+
+
+def oracle_bp(factors, iterations, schedule, damping=0.0):
+    """Sum-product on the factor graph, messages as normalised probability vectors.
+
+    One iteration updates every factor-to-variable message once: "parallel" from the previous
+    iteration's messages, "sequential" factor by factor in input order with the newest ones.
+    Returns the variable beliefs and the last iteration's largest message change.
+    """
+    card = {}
+    for f in factors:
+        card.update(f.cardinalities())
+    f2v = {
+        (a, v): np.full(card[v], 1.0 / card[v]) for a, f in enumerate(factors) for v in f.variables
+    }
+
+    def normalised(m):
+        return m / m.sum()
+
+    def v2f(a, v):
+        m = np.ones(card[v])
+        for b, g in enumerate(factors):
+            if b != a and v in g.variables:
+                m = m * f2v[(b, v)]
+        return normalised(m)
+
+    def messages_out(a):
+        f = factors[a]
+        incoming = {v: v2f(a, v) for v in f.variables}
+        out = {}
+        for i, v in enumerate(f.variables):
+            m = np.zeros(card[v])
+            for x in itertools.product(*(range(k) for k in f.cardinality)):
+                w = f.values[x]
+                for j, u in enumerate(f.variables):
+                    if j != i:
+                        w = w * incoming[u][x[j]]
+                m[x[i]] += w
+            out[v] = normalised(m)
+        return out
+
+    residual = np.inf
+    for _ in range(iterations):
+        residual = 0.0
+        if schedule == "parallel":
+            new = {a: messages_out(a) for a in range(len(factors))}
+        for a in range(len(factors)):
+            out = new[a] if schedule == "parallel" else messages_out(a)
+            for v, m in out.items():
+                m = (1 - damping) * m + damping * f2v[(a, v)]
+                residual = max(residual, float(np.abs(m - f2v[(a, v)]).max()))
+                f2v[(a, v)] = m
+    beliefs = {}
+    for v in card:
+        b = np.ones(card[v])
+        for a, f in enumerate(factors):
+            if v in f.variables:
+                b = b * f2v[(a, v)]
+        beliefs[v] = normalised(b)
+    return beliefs, residual
+
+
+def loop_with_zeros(seed):
+    """A loopy model with a factor of arity 3 and zeros in two tables."""
+    rng = np.random.default_rng(seed)
+    table = lambda *shape: rng.uniform(0.2, 3.0, shape)  # noqa: E731
+    zero_ab = table(2, 3)
+    zero_ab[1, 0] = zero_ab[0, 2] = 0.0
+    zero_c = table(2)
+    zero_c[1] = 0.0
+    return [  # C's zero first, so that later factors of C in a sweep must keep counting it
+        Factor(["C"], [2], zero_c, allow_zero=True),
+        Factor(["A", "B"], [2, 3], zero_ab, allow_zero=True),
+        Factor(["B", "C", "D"], [3, 2, 2], table(3, 2, 2)),
+        Factor(["D", "A"], [2, 2], table(2, 2)),
+        Factor(["A"], [2], table(2)),
+        Factor(["C", "A"], [2, 2], table(2, 2)),
+    ]
+
+
+@pytest.mark.parametrize("schedule", ["parallel", "sequential"])
+@pytest.mark.parametrize("damping", [0.0, 0.3])
+def test_beliefs_after_each_iteration_match_the_oracle(schedule, damping):
+    warnings.simplefilter("error")  # log 0 of the zeros, and no damping, warn nothing
+    for seed in range(2):
+        factors = loop_with_zeros(seed)
+        for n in (1, 2, 3):
+            bp = belief_propagation(
+                factors, max_iters=n, tol=0.0, schedule=schedule, damping=damping
+            )
+            beliefs, residual = oracle_bp(factors, n, schedule, damping)
+            assert bp.iterations == n and not bp.converged
+            for v, b in beliefs.items():
+                np.testing.assert_allclose(bp.marginal(v).values, b, rtol=1e-10, atol=1e-12)
+            assert bp.max_residual == pytest.approx(residual, rel=1e-9, abs=1e-14)
+
+
+def test_a_uniform_model_converges_in_one_iteration():
+    # the initial messages are uniform, so the first update changes nothing
+    bp = belief_propagation(
+        [Factor(["A", "B"], [2, 3], np.ones(6)), Factor(["B"], [3], np.ones(3))]
+    )
+    assert bp.converged and bp.iterations == 1 and bp.max_residual == 0.0
+
+
+def test_bps_own_guard_refuses_impossible_evidence_without_a_warning(monkeypatch):
+    # the exact check up front is skipped for models too wide to eliminate; then BP's all-zero
+    # message must give the same error, and quietly (no 0 / 0 warning on the way)
+    import pgm.inference.belief_propagation as bp_module
+
+    monkeypatch.setattr(bp_module, "check_possible", lambda *args: None)
+    ab = Factor(["A", "B"], [2, 3], [[1.0, 1.0, 1.0], [0.0, 1.0, 1.0]], allow_zero=True)
+    bc = Factor(["B", "C"], [3, 2], [[1.0, 1.0], [1.0, 0.0], [1.0, 0.0]], allow_zero=True)
+    for evidence in ({"A": 1, "C": 1}, {"A": 1, "B": 0}):  # by propagation; a factor's zero
+        message = f"belief propagation: the evidence {evidence} has probability zero"
+        for schedule in ("parallel", "sequential"):
+            with warnings.catch_warnings():
+                warnings.simplefilter("error")
+                with pytest.raises(ValueError, match=re.escape(message)):
+                    belief_propagation([ab, bc], evidence=evidence, schedule=schedule)
