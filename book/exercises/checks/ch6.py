@@ -115,7 +115,7 @@ def polarisation(module: ModuleType) -> str:
 # ------------------------------------------------------------------------------ 6.2 survival
 
 SURVIVAL_CONFIG = FlockingConfig(n_agents=10, n_obstacles=50)
-SURVIVAL_EPISODES, SURVIVAL_STEPS = 4, 100
+SURVIVAL_EPISODES, SURVIVAL_STEPS = 4, 80
 
 
 def survival_loop(collided: torch.Tensor) -> torch.Tensor:

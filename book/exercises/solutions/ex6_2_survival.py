@@ -11,7 +11,7 @@
 # `collided[e, t, i]` (True when robot i touched a robot or an obstacle at step t + 1), batched
 # over episodes and without a loop over the steps. The check compares it with
 # `flocking.metrics.success_rate` applied to every prefix of the episode, on random flags and on
-# 100 steps of 10 untrained (randomly pushed) robots among 50 obstacles.
+# 80 steps of 10 untrained (randomly pushed) robots among 50 obstacles.
 
 # %%
 import torch
