@@ -318,6 +318,17 @@ def _log_graph(rec, path: str) -> None:
         static=True,
     )
     rec.log(
+        f"{path}/wars",
+        rr.Points2D(
+            [np.add(where[a], where[b]) / 2 - [0.0, 0.08] for a, b in graph.edges],
+            radii=0.0,
+            colors=(170, 170, 170),
+            labels=["at war"] * len(graph.edges),
+            show_labels=True,
+        ),
+        static=True,
+    )
+    rec.log(
         f"{path}/nodes",
         rr.Points2D([where[v] for v in nodes], radii=0.22, colors=series_colour(4)),
         static=True,
@@ -395,7 +406,7 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
                     name="max marginal error per sweep",
                     visual_bounds=error_plot.bounds(),
                 ),
-                column_shares=[1, 2, 2],
+                column_shares=[3, 4, 4],
             ),
             rrb.Spatial2DView(
                 origin="/pixel",
