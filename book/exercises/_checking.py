@@ -169,6 +169,8 @@ def guard(module: ModuleType, label: str, fn: Callable, *args: Any, **kwargs: An
 
 def as_array(what: str, got: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """``got`` as a float array of ``shape``, or a Wrong that says what came back instead."""
+    if got is None:
+        raise Wrong(f"{what}: your function returned None", hint="is its return statement missing?")
     if hasattr(got, "detach"):
         got = got.detach().cpu().numpy()
     try:

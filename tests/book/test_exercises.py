@@ -341,6 +341,12 @@ def test_syntax_error_in_a_starter_is_reported_with_its_line(tmp_path, monkeypat
     assert re.search(r"ex_broken\.py:2: SyntaxError: ", result.message), result.message
 
 
+def test_a_function_that_returns_nothing_is_told_so():
+    msg = _planted("4.1", predict=lambda T, belief, action: None)
+    assert msg.startswith("predict(...) for the noisy treasure hunter, step 1 (a = ")
+    assert msg.endswith("): your function returned None\nhint: is its return statement missing?")
+
+
 # ---------------------------------------------------------------- the command line
 
 
