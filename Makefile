@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test demo bench lint format clean exercise notebooks
+.PHONY: setup test demo bench lint format clean exercise notebooks figures
 
 setup: $(STAMP)
 
@@ -51,6 +51,12 @@ $(NOTEBOOKS_STAMP): $(STAMP)
 
 notebooks: $(NOTEBOOKS_STAMP)
 	$(PY) -m book.notebooks
+
+# Every figure the report has a counterpart for, as PNG under runs/figures/: the recordings are
+# written and screenshotted in the real Rerun viewer, headless (book/figures.py). It needs a Vulkan
+# driver; on a CPU, Mesa's: apt-get install -y mesa-vulkan-drivers (the script says so if missing).
+figures: setup
+	$(PY) -m book.figures
 
 lint: setup
 	$(PY) -m ruff check .
