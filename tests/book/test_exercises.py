@@ -62,6 +62,11 @@ def test_starter_and_solution_files(exercise_id):
     assert defs and defs == re.findall(r"^(?:def|class) (\w+)", starter, flags=re.M)
 
 
+def test_every_exercise_has_a_planted_wrong_answer_below():
+    planted = set(re.findall(r'_planted\(\s*"(\d\.\d)"', Path(__file__).read_text()))
+    assert planted == set(IDS)
+
+
 def _planted(exercise_id: str, **functions) -> str:
     """The check's message for the reference solution with some functions replaced."""
     e = EXERCISES[exercise_id]
