@@ -88,8 +88,9 @@ EXERCISES: dict[str, Exercise] = _register(
         2,
         "ex2_1_three_clique",
         "ch2:three_clique",
-        "Add phi(A, B, C) to a 4-cycle's pairwise model; predict from the graph which "
-        "independencies survive and check them on the joint (Defs. 2.5, 2.6, 2.9, Thm. 2.1).",
+        "Multiply Figure 2.3's table over (A, C, E) into a pairwise model on the 2 x 3 ladder; "
+        "predict from the graph which independencies survive and check them on the joint "
+        "(Defs. 2.5, 2.6, 2.9, Thm. 2.1).",
     ),
     Exercise(
         "2.2",
@@ -196,8 +197,8 @@ EXERCISES: dict[str, Exercise] = _register(
         6,
         "ex6_1_polarisation",
         "ch6:polarisation",
-        "The global order |mean_i v_i/|v_i||, beside flocking order (Def. 6.2), on a Reynolds "
-        "rollout.",
+        "The global order |mean_i v_i/|v_i||, beside flocking order (Def. 6.2), on Reynolds and "
+        "Olfati-Saber rollouts.",
     ),
     Exercise(
         "6.2",
@@ -206,7 +207,7 @@ EXERCISES: dict[str, Exercise] = _register(
         "ex6_2_survival",
         "ch6:survival",
         "Definition 6.1 at every step: the fraction of robots that have not collided yet, "
-        "vectorised, on an Olfati-Saber rollout.",
+        "vectorised, on random flags and a flock of untrained, randomly pushed robots.",
     ),
     Exercise(
         "6.3",

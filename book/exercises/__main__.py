@@ -7,12 +7,13 @@ from __future__ import annotations
 
 import argparse
 import sys
+import textwrap
 
 from book.exercises import EXERCISES, get, run_check
 
 
 def list_exercises() -> str:
-    """One line per exercise: id, title and starter file, grouped by chapter."""
+    """Each exercise's id, title, starter file and what it asks, grouped by chapter."""
     lines, chapter = [], None
     for e in EXERCISES.values():
         if e.chapter != chapter:
@@ -20,6 +21,7 @@ def list_exercises() -> str:
             lines.append(f"Chapter {chapter}")
         lines.append(f"  {e.id:4} {e.title}")
         lines.append(f"       {e.path}")
+        lines += textwrap.wrap(e.summary, 95, initial_indent=" " * 7, subsequent_indent=" " * 7)
     lines.append("check one with: python -m book.exercises check N   (or: make exercise N=N)")
     return "\n".join(lines)
 
