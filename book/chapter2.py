@@ -7,6 +7,7 @@ sampling on an Ising grid and on the pixel MRF of Figure 2.4 and writes a Rerun 
 the exact marginals, and the estimation error falling over the sweeps).
 """
 
+# %%
 from __future__ import annotations
 
 import argparse
@@ -24,6 +25,11 @@ from pgm.inference.gibbs_sampling import checkerboard_sweep
 ABC = ("A", "B", "C")
 
 
+# %% [markdown]
+# ## Example 2.1 and Figure 2.2: mutually assured destruction
+
+
+# %%
 def example_2_1(book: Checks) -> None:
     """Example 2.1: the pairwise factors of Figure 2.2, Z and P(A=1, B=1, C=1)."""
     book.section("Example 2.1 (mutually assured destruction), Figure 2.2")
@@ -49,6 +55,11 @@ def example_2_1(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## Example 2.2: is Figure 2.3 the product of Figure 2.2's factors?
+
+
+# %%
 def _pairwise_product(transposed: tuple[bool, bool, bool], roles: tuple[str, ...]) -> np.ndarray:
     """Figure 2.2's product, with tables read transposed and Figure 2.3's columns relabelled."""
     tables = {}
@@ -113,6 +124,11 @@ def example_2_2(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## Markov random fields: Definitions 2.4-2.10, Theorems 2.1-2.2
+
+
+# %%
 def markov_section(book: Checks) -> None:
     """Definitions 2.4-2.10, Theorem 2.1, Theorem 2.2 on small examples."""
     book.section("Markov random fields: Definitions 2.4-2.10, Theorems 2.1-2.2")
@@ -188,6 +204,7 @@ def markov_section(book: Checks) -> None:
     )
 
 
+# %%
 def notes_on_the_text() -> None:
     """Slips in Chapter 2's text that are not numbers (found while implementing it)."""
     print("\n  Notes on the text of Chapter 2:")
@@ -201,6 +218,11 @@ def notes_on_the_text() -> None:
         print(f"    - {note}")
 
 
+# %% [markdown]
+# ## Section 2.4: inference against exact elimination
+
+
+# %%
 def inference_section(book: Checks) -> None:
     """The inference methods Section 2.4 names, on Example 2.1 and an Ising grid."""
     book.section("Section 2.4: inference methods against exact variable elimination")
@@ -228,6 +250,11 @@ def inference_section(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## The recording: Figures 2.1 and 2.4, Gibbs sampling (`runs/chapter2.rrd`)
+
+
+# %%
 def _to_image(p: np.ndarray) -> np.ndarray:
     return np.round(255 * np.asarray(p, dtype=np.float64)).astype(np.uint8)
 
@@ -463,6 +490,11 @@ def record_sampling(path: Path, sweeps: int, seed: int, chains: int = 16) -> dic
     return final
 
 
+# %% [markdown]
+# ## Run the chapter
+
+
+# %%
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument(
@@ -498,5 +530,6 @@ def main(argv: list[str] | None = None) -> Checks:
     return book
 
 
+# %%
 if __name__ == "__main__":
     main()

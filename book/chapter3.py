@@ -10,6 +10,7 @@ REINFORCE with baseline (Algorithm 2) on the treasure hunt and on CartPole-v1 fo
 adds both learning curves to the recording (``/training/...``).
 """
 
+# %%
 from __future__ import annotations
 
 from pathlib import Path
@@ -26,6 +27,11 @@ from rl.treasure_hunt import DIAMOND, l1_distance
 ARROW = {"up": (0.0, -0.25), "down": (0.0, 0.25), "left": (-0.25, 0.0), "right": (0.25, 0.0)}
 
 
+# %% [markdown]
+# ## Helpers: Monte Carlo returns, the autograd gradient, value iteration's sweeps
+
+
+# %%
 def monte_carlo(env: TreasureHuntEnv, policy: np.ndarray, n: int, seed: int) -> tuple[float, float]:
     """Mean return of n episodes of the Gymnasium environment and its standard error."""
     rng = np.random.default_rng(seed)
@@ -65,6 +71,11 @@ def value_iteration_history(mdp: rl.TabularMDP, sweeps: int) -> np.ndarray:
     return out
 
 
+# %% [markdown]
+# ## Figure 3.3: the treasure hunt's value grids
+
+
+# %%
 def _colors(values: np.ndarray) -> np.ndarray:
     """Red for negative values, green for positive, scaled by the largest magnitude."""
     scale = max(float(np.abs(values).max()), 1e-9)
@@ -145,6 +156,11 @@ def log_grid(
         )
 
 
+# %% [markdown]
+# ## Section 3.2.3: REINFORCE and REINFORCE with baseline, trained
+
+
+# %%
 def training_section(book: Checks, cartpole_steps: int = 20_000) -> dict:
     """Section 3.2.3: Algorithms 1 and 2 on the treasure hunt and on CartPole (seconds).
 
@@ -209,6 +225,11 @@ def training_section(book: Checks, cartpole_steps: int = 20_000) -> dict:
     return curves
 
 
+# %% [markdown]
+# ## The recording (`runs/chapter3.rrd`)
+
+
+# %%
 CURVE_COLOURS = {"reinforce": series_colour(0), "baseline": series_colour(1)}
 CURVE_LABELS = {"reinforce": "REINFORCE (Alg. 1)", "baseline": "with baseline (Alg. 2)"}
 
@@ -324,6 +345,11 @@ each algorithm keeps its colour in both plots.
 """
 
 
+# %% [markdown]
+# ## Run the chapter: Examples 3.1-3.2, Sections 3.2-3.2.3
+
+
+# %%
 def main(
     rrd_path: str | Path | None = None, mc_episodes: int = 4000, cartpole_steps: int = 20_000
 ) -> Checks:
@@ -493,5 +519,6 @@ def main(
     return book
 
 
+# %%
 if __name__ == "__main__":
     main()

@@ -19,6 +19,7 @@ It writes ``runs/chapter4.rrd``: the hunter's belief step by step (timeline ``st
 box-pushing episode, and the experiment's learning curves. Open it with ``rerun runs/chapter4.rrd``.
 """
 
+# %%
 from __future__ import annotations
 
 import argparse
@@ -53,6 +54,11 @@ from rl.reinforce_algorithms import discounted_returns
 R1, R2 = "robot_1", "robot_2"
 
 
+# %% [markdown]
+# ## Section 4.1: the noisy treasure hunter's belief (Definition 4.2)
+
+
+# %%
 # ---------------------------------------------------------------------------------- Section 4.1
 def brute_force_posterior(pomdp, actions, observations) -> np.ndarray:
     """P(S_T | history) by summing over every state trajectory (the oracle for the filter)."""
@@ -110,6 +116,11 @@ def belief_section(book: Checks, accuracy: float = 0.8, seed: int = 4):
     return states, actions, obs, beliefs, pomdp
 
 
+# %% [markdown]
+# ## Dec-Tiger: solved exactly, and independent learners
+
+
+# %%
 # ---------------------------------------------------------------------------------- Section 4.2
 def tiger_section(book: Checks, max_horizon: int = 4, learner_updates: int = 400) -> dict:
     book.section("Section 4.2: Dec-Tiger solved exactly (MADP dectiger.dpomdp, accuracy 0.85)")
@@ -221,6 +232,11 @@ def independent_learners(tiger, horizon: int, updates: int, seed: int, batch: in
     return greedy, np.array(curve)
 
 
+# %% [markdown]
+# ## Examples 4.1-4.3: box pushing
+
+
+# %%
 # ---------------------------------------------------------------------------- Examples 4.1-4.3
 def _place(env, r1, r2, small, big):
     env.reset(seed=0)
@@ -306,6 +322,11 @@ def box_pushing_section(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## The credit-assignment experiment
+
+
+# %%
 # --------------------------------------------------------------- the credit-assignment experiment
 def train_independent(
     setting: str,
@@ -434,6 +455,11 @@ def experiment_section(book: Checks, iterations: int, seeds: int) -> dict:
     return results
 
 
+# %% [markdown]
+# ## The recording (`runs/chapter4.rrd`)
+
+
+# %%
 # ------------------------------------------------------------------------------------ recording
 def write_recording(path: Path, belief, tiger, experiment) -> Path:
     import rerun as rr
@@ -630,6 +656,11 @@ for each reward setting (random, global, local, local + communication).
 """
 
 
+# %% [markdown]
+# ## Run the chapter
+
+
+# %%
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="recording path")
@@ -651,5 +682,6 @@ def main(argv: list[str] | None = None) -> Checks:
     return book
 
 
+# %%
 if __name__ == "__main__":
     main()

@@ -7,6 +7,7 @@ Example 5.1 (the velocity-alignment energy) and Proposition 5.2 (the normalised 
 pairwise energies). Figure 5.2 is written as a Rerun recording (``runs/figure_5_2.rrd``).
 """
 
+# %%
 from __future__ import annotations
 
 import argparse
@@ -28,6 +29,11 @@ from flocking.render import energy_curve_recording
 F64 = torch.float64
 
 
+# %% [markdown]
+# ## Section 5.1: the simple scheme's constants
+
+
+# %%
 def simple_scheme(book: Checks) -> None:
     """Section 5.1.1's reward and Section 6.1's constants."""
     book.section("Section 5.1: the simple scheme's constants (Section 6.1)")
@@ -48,6 +54,11 @@ def simple_scheme(book: Checks) -> None:
     book.compare("LIDAR rays, range", (cfg.lidar_rays, cfg.lidar_range), (12, 0.2))
 
 
+# %% [markdown]
+# ## Proposition 5.1 and Figure 5.2: the position alignment energy
+
+
+# %%
 def proposition_5_1(book: Checks) -> None:
     """Proposition 5.1 on a fine grid of distances, with Figure 5.2's coefficients."""
     book.section("Proposition 5.1 and Figure 5.2 (d_r = 0.6, c_p1 = 0.03, c_p2 = 1)")
@@ -82,6 +93,11 @@ def proposition_5_1(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## Example 5.1: the velocity alignment energy
+
+
+# %%
 def example_5_1(book: Checks) -> None:
     """Example 5.1: the velocity alignment energy of two robots on a collision course."""
     book.section("Example 5.1 (velocity alignment energy)")
@@ -112,6 +128,11 @@ def example_5_1(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## Proposition 5.2: the normalised and approximate pairwise energies
+
+
+# %%
 def _spaced_flock(n_per_side: int, spacing: float) -> torch.Tensor:
     """Robots on a triangular lattice, every neighbour at exactly ``spacing``: ``[1, n, 2]``."""
     rows = []
@@ -162,6 +183,11 @@ def proposition_5_2(book: Checks) -> None:
     )
 
 
+# %% [markdown]
+# ## Run the chapter (Figure 5.2 goes to `runs/figure_5_2.rrd`)
+
+
+# %%
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=None, help="Figure 5.2 recording path")
@@ -178,5 +204,6 @@ def main(argv: list[str] | None = None) -> Checks:
     return book
 
 
+# %%
 if __name__ == "__main__":
     main()

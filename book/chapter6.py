@@ -14,6 +14,7 @@ in about a minute on a laptop CPU); ``--all-seeds`` pools every shipped training
 tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results/tables.txt``).
 """
 
+# %%
 from __future__ import annotations
 
 import argparse
@@ -27,7 +28,11 @@ from flocking.config import REPORT_CONFIGURATIONS
 from flocking.evaluation import EVALUATION_SEED, REPORT_TABLES, evaluate_controllers, format_table
 from flocking.metrics import flocking_order, success_rate
 
+# %% [markdown]
+# ## Definitions 6.1 and 6.2: success rate and flocking order
 
+
+# %%
 def definitions(book: Checks) -> None:
     """Definitions 6.1 and 6.2 on configurations worked by hand."""
     book.section("Definitions 6.1 and 6.2")
@@ -52,6 +57,7 @@ def definitions(book: Checks) -> None:
     )
 
 
+# %%
 def table_6_2_reading(book: Checks) -> None:
     """Section 6.2 reads Table 6.2 as 'one robot always crashes'."""
     book.section("Section 6.2's reading of Table 6.2 (simple method)")
@@ -65,6 +71,11 @@ def table_6_2_reading(book: Checks) -> None:
         )
 
 
+# %% [markdown]
+# ## Tables 6.1-6.2: the classical controllers and our learned methods
+
+
+# %%
 def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> None:
     book.section(
         f"Classical controllers on the report's configurations ({episodes} episode(s) each)"
@@ -103,6 +114,11 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
     print(f"learning curves of the shipped runs (Figure 6.1): {curves}")
 
 
+# %% [markdown]
+# ## Figures 6.2 and 6.1: a flock, and the learning curves
+
+
+# %%
 def flock_recording(path: Path, steps: int = 300, seed: int = EVALUATION_SEED) -> Path:
     """Figure 6.2's counterpart: our PPO-AA (tuned, first seed, from results/) with 30 robots
     among 50 obstacles, one evaluation episode, written to ``path``."""
@@ -252,6 +268,11 @@ def learning_curves_recording(path: Path, results: Path | None = None) -> Path:
     return Path(path)
 
 
+# %% [markdown]
+# ## Run the chapter
+
+
+# %%
 def main(argv: list[str] | None = None) -> Checks:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--episodes", type=int, default=2, help="episodes per configuration")
@@ -269,5 +290,6 @@ def main(argv: list[str] | None = None) -> Checks:
     return book
 
 
+# %%
 if __name__ == "__main__":
     main()
