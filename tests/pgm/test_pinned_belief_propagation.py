@@ -107,7 +107,7 @@ def test_beliefs_after_each_iteration_match_the_oracle(schedule, damping):
                 factors, max_iters=n, tol=0.0, schedule=schedule, damping=damping
             )
             beliefs, residual = oracle_bp(factors, n, schedule, damping)
-            assert bp.iterations == n and not bp.converged
+            assert bp.iterations == n and bp.converged is False
             for v, b in beliefs.items():
                 np.testing.assert_allclose(bp.marginal(v).values, b, rtol=1e-10, atol=1e-12)
             assert bp.max_residual == pytest.approx(residual, rel=1e-9, abs=1e-14)
@@ -136,3 +136,49 @@ def test_bps_own_guard_refuses_impossible_evidence_without_a_warning(monkeypatch
                 warnings.simplefilter("error")
                 with pytest.raises(ValueError, match=re.escape(message)):
                     belief_propagation([ab, bc], evidence=evidence, schedule=schedule)
+
+
+def test_tol_zero_never_converges_and_the_default_is_200_iterations():
+    uniform = [Factor(["A", "B"], [2, 3], np.ones(6))]
+    bp = belief_propagation(uniform, tol=0.0, max_iters=3)  # residual 0 is not below 0
+    assert bp.converged is False and bp.iterations == 3 and bp.max_residual == 0.0
+    s = np.array([-1.0, 1.0])  # the frustrated triangle: parallel BP oscillates
+    fs = [Factor([i], [2], np.exp(0.5 * s)) for i in range(3)]
+    fs += [Factor([i, (i + 1) % 3], [2, 2], np.exp(-3.0 * np.outer(s, s))) for i in range(3)]
+    bp = belief_propagation(fs)
+    assert bp.converged is False and bp.iterations == 200
+
+
+def test_option_and_input_messages():
+    from pgm.examples import mutually_assured_destruction
+
+    P = mutually_assured_destruction()
+    for kwargs, message in [
+        ({"max_iters": 2.5}, "max_iters must be a positive integer; got 2.5"),
+        ({"max_iters": True}, "max_iters must be a positive integer; got True"),
+        ({"tol": -1.0}, "tol must be a non-negative number; got -1.0"),
+        ({"tol": "a"}, "tol must be a non-negative number; got 'a'"),
+    ]:
+        with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+            belief_propagation(P, **kwargs)
+    assert belief_propagation(P, max_iters=1).iterations == 1
+    with pytest.raises(ValueError, match="^belief propagation needs at least one factor$"):
+        belief_propagation([])
+    ab = Factor(["A", "B"], [2, 3], [[1.0, 1.0, 1.0], [0.0, 1.0, 1.0]], allow_zero=True)
+    bc = Factor(["B", "C"], [3, 2], [[1.0, 1.0], [1.0, 0.0], [1.0, 0.0]], allow_zero=True)
+    message = (
+        "belief propagation: the evidence {'A': 1, 'C': 1} has probability zero under the model, "
+        "so P(x | e) is undefined"
+    )
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        belief_propagation([ab, bc], evidence={"A": 1, "C": 1})
+
+
+def test_evidence_by_state_name():
+    from pgm.examples import mutually_assured_destruction
+
+    named = belief_propagation(
+        mutually_assured_destruction(state_names=True), evidence={"A": "attack"}
+    )
+    plain = belief_propagation(mutually_assured_destruction(), evidence={"A": 1})
+    np.testing.assert_array_equal(named.marginal("B").values, plain.marginal("B").values)
