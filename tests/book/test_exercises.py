@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import re
+import runpy
 import types
 from pathlib import Path
 
@@ -60,6 +61,13 @@ def test_starter_and_solution_files(exercise_id):
     # the starter is the solution with gaps: every function of the solution is in the starter
     defs = re.findall(r"^(?:def|class) (\w+)", solution, flags=re.M)
     assert defs and defs == re.findall(r"^(?:def|class) (\w+)", starter, flags=re.M)
+
+
+@pytest.mark.parametrize("exercise_id", IDS)
+def test_solution_runs_as_a_script_and_notebook(exercise_id, capsys):
+    """Its last cell (run as a script, or in Jupyter where __name__ is "__main__") prints a demo."""
+    runpy.run_path(str(ROOT / EXERCISES[exercise_id].solution_path), run_name="__main__")
+    assert capsys.readouterr().out.strip()
 
 
 def test_every_exercise_has_a_planted_wrong_answer_below():
