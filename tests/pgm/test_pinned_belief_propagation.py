@@ -182,3 +182,24 @@ def test_evidence_by_state_name():
     )
     plain = belief_propagation(mutually_assured_destruction(), evidence={"A": 1})
     np.testing.assert_array_equal(named.marginal("B").values, plain.marginal("B").values)
+
+
+def test_factor_beliefs_and_evidence_marginals_are_complete_factors():
+    from pgm import variable_elimination
+
+    rng = np.random.default_rng(3)
+    chain = [
+        Factor(["A", "B"], [2, 3], rng.uniform(0.5, 2.0, (2, 3))),
+        Factor(["B", "C"], [3, 2], rng.uniform(0.5, 2.0, (3, 2))),
+        Factor(["C", "D"], [2, 2], rng.uniform(0.5, 2.0, (2, 2))),
+    ]
+    bp = belief_propagation(chain, evidence={"D": 1})
+    assert [b.variables for b in bp.factor_beliefs] == [("A", "B"), ("B", "C"), ("C",)]
+    for b in bp.factor_beliefs:
+        assert b.cardinality == tuple(bp.marginal(v).cardinality[0] for v in b.variables)
+        assert b.allow_zero is True
+        exact = variable_elimination(chain, list(b.variables), {"D": 1})
+        np.testing.assert_allclose(b.values, exact.aligned(b.variables), atol=1e-12)
+    d = bp.marginal("D")
+    assert d.cardinality == (2,) and d.allow_zero is True
+    np.testing.assert_array_equal(d.values, [0.0, 1.0])
