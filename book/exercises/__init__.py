@@ -13,6 +13,14 @@ A check imports the starter, calls its functions, and compares them with an orac
 what is wrong — which value, expected and got, and a hint — or what the exercise has shown. Reference
 solutions live apart, in ``book/exercises/solutions/``.
 
+Adding an exercise: write the reference solution (``solutions/exN_M_<name>.py``, ``# %%`` cells, a
+last cell under ``if __name__ == "__main__":`` that demonstrates it); copy it to the starter and
+replace each gap by a comment marked ``TODO(student)`` and ``raise NotImplementedError``; write
+``check(module) -> note`` in ``checks/chN.py`` that calls the student's functions through
+``_checking.call`` and compares them with an oracle of the project (never a typed-in number),
+raising ``Wrong(what, expected, got, hint)``; register it below; and plant a wrong answer in
+``tests/book/test_exercises.py`` (a test insists on one per exercise).
+
 >>> [e.id for e in EXERCISES.values() if e.chapter == 3]
 ['3.1', '3.2', '3.3']
 >>> EXERCISES["3.1"].path

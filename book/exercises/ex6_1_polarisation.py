@@ -36,5 +36,5 @@ if __name__ == "__main__":
     from book.exercises.checks.ch6 import POLAR_CONFIG, controller_rollout
     from flocking.controllers import Reynolds
 
-    metrics, info = controller_rollout(Reynolds, POLAR_CONFIG, episodes=2, steps=60)
+    metrics, info = controller_rollout(Reynolds, POLAR_CONFIG, episodes=2, steps=80)
     print("flocking order:", metrics.order, " polarisation:", polarisation(info["velocities"]))
