@@ -203,3 +203,10 @@ def test_factor_beliefs_and_evidence_marginals_are_complete_factors():
     d = bp.marginal("D")
     assert d.cardinality == (2,) and d.allow_zero is True
     np.testing.assert_array_equal(d.values, [0.0, 1.0])
+
+
+def test_a_marginal_allows_zeros_exactly_where_it_has_one():
+    bp = belief_propagation(loop_with_zeros(0))
+    assert bp.marginal("C").values[1] == 0.0 and bp.marginal("C").allow_zero is True
+    for v in "ABD":
+        assert bp.marginal(v).values.min() > 0 and bp.marginal(v).allow_zero is False
