@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from gibbs_marl.raster import HumanStream, canvas, cell_image, fill_discs
+from gibbs_marl.raster import spawn_viewer as REAL_SPAWN_VIEWER  # before conftest swaps it
 
 
 def discs_oracle(image, centres, radii, colours):
@@ -103,3 +104,15 @@ def test_human_stream_logs_frames(tmp_path, monkeypatch):
         c.num_rows for c in RrdReader(path).stream().to_chunks() if c.entity_path == "/frame"
     )
     assert rows == 3
+
+
+def test_a_missing_viewer_is_named(monkeypatch):
+    """Without a `rerun` executable, human mode says what to do (the real spawn_viewer)."""
+    import rerun as rr
+
+    def no_viewer(self, **kwargs):
+        raise RuntimeError("Failed to find Rerun Viewer executable in PATH.")
+
+    monkeypatch.setattr(rr.RecordingStream, "spawn", no_viewer)
+    with pytest.raises(RuntimeError, match=r"render_mode='human' .* start `\.venv/bin/rerun`"):
+        REAL_SPAWN_VIEWER(rr.RecordingStream("gibbs_marl_test"))
