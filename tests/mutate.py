@@ -141,6 +141,35 @@ def _mutmut(work: Path, *args: str, log: Path | None = None) -> subprocess.Compl
         return subprocess.run(cmd, cwd=work, env=env, stdout=f, stderr=subprocess.STDOUT, text=True)
 
 
+# One process for every diff (``mutmut show`` starts an interpreter per mutant: minutes for a
+# module with many survivors on a loaded machine); the same text as ``mutmut show``.
+_SHOW = """
+import json, sys
+from mutmut.__main__ import find_mutant
+from mutmut.mutation.diff_apply import get_diff_for_mutant
+out = {}
+for name, status in json.load(sys.stdin).items():
+    diff = get_diff_for_mutant(name, path=find_mutant(name).path)
+    out[name] = f"# {name}: {status}\\n{diff}"
+json.dump(out, sys.stdout)
+"""
+
+
+def _diffs(work: Path, gaps: dict[str, str]) -> dict[str, str]:
+    """``mutmut show``'s diff of each mutant in ``gaps`` (name -> status)."""
+    if not gaps:
+        return {}
+    proc = subprocess.run(
+        [sys.executable, "-c", _SHOW],
+        cwd=work,
+        input=json.dumps(gaps),
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(proc.stdout)
+
+
 def run_module(module: str, jobs: int) -> dict:
     """Mutate ``module``, run each mutant against its tests; counts, survivors and their diffs."""
     work = _snapshot(module)
@@ -156,7 +185,7 @@ def run_module(module: str, jobs: int) -> dict:
         if sep:
             statuses[name] = status
     gaps = {n: s for n, s in statuses.items() if s not in KILLED}
-    diffs = {n: _mutmut(work, "show", n).stdout.strip() for n in gaps}
+    diffs = _diffs(work, gaps)
     killed = sum(s in KILLED for s in statuses.values())
     return {
         "module": module,
