@@ -638,7 +638,6 @@ class _State(NamedTuple):
     bounds: list[tuple[float, float]]  # log of the smallest and of the largest possible entry
     reader: list[int | None]  # the step that reads each slot (None: none does)
     eliminated: list[Variable]  # the variable each step sums out
-    safe_steps: int  # how many of its first steps are safe
     parsed: list[Any]  # each step taken apart, once a path plan needs it (:func:`_parsed`)
 
 
@@ -650,12 +649,12 @@ def _plan(
     query: tuple[Variable, ...],
     card: Mapping[Variable, int],
     reader: list[int | None] | None = None,
-) -> tuple[list[_Step], list[Variable], int, int]:
+) -> tuple[list[_Step], list[Variable], bool, int]:
     """Plan the elimination of ``order`` from the ``live`` slots of ``slot_vars`` (whose log
     bounds are ``bounds``), keeping ``query``: :func:`_eliminate`'s bookkeeping, done once and
     symbolically. Appends each step's slot to ``slot_vars`` and ``bounds`` (and, if given,
     records in ``reader`` the step that reads each slot). Returns the steps, the variable each
-    sums out, how many of the first steps are safe, and the entries they build."""
+    sums out, whether every step is safe, and the entries they build."""
     live = dict.fromkeys(live)
     holding: dict[Variable, dict[int, None]] = {}
     for k in live:
@@ -663,10 +662,10 @@ def _plan(
             holding.setdefault(u, {})[k] = None
     steps: list[_Step] = []
     eliminated: list[Variable] = []
-    safe_steps, entries = -1, 0
+    safe, entries = True, 0
 
     def step(ids: list[int], out: tuple[Variable, ...], log_summed: float) -> None:
-        nonlocal safe_steps, entries
+        nonlocal safe, entries
         clique = _check_join([slot_vars[k] for k in ids], out, card)
         letters = dict(zip(clique, string.ascii_letters, strict=False))
         spec = ",".join(["".join([letters[u] for u in slot_vars[k]]) for k in ids])
@@ -677,9 +676,10 @@ def _plan(
             hi += bounds[k][1]
         hi += log_summed
         shift = 0
-        if safe_steps < 0 and not (-SAFE_LOG_RANGE <= lo and hi <= SAFE_LOG_RANGE):
-            safe_steps = len(steps)  # this step and all after it are unsafe
-        if safe_steps < 0 and abs(lo + hi) / 2 > SAFE_LOG_DRIFT:  # recentre: times 2^-shift
+        # Every table has lo <= 0 <= hi and feeds the last step, whose bounds hold the sum of its
+        # inputs': a table out of range leaves the whole plan unsafe.
+        safe = safe and -SAFE_LOG_RANGE <= lo and hi <= SAFE_LOG_RANGE
+        if safe and abs(lo + hi) / 2 > SAFE_LOG_DRIFT:  # recentre: multiply by 2^-shift
             shift = round((lo + hi) / 2 / _LOG2)
             lo, hi = lo - shift * _LOG2, hi - shift * _LOG2
         if reader is not None:
@@ -709,7 +709,7 @@ def _plan(
         for u in rest:
             holding[u][new] = None
     step(list(live), query, 0.0)  # the product of what is left, over the query
-    return steps, eliminated, len(steps) if safe_steps < 0 else safe_steps, entries
+    return steps, eliminated, safe, entries
 
 
 def _parsed(
@@ -750,7 +750,8 @@ class EliminationCache:
     A cache belongs to one tuple of factors, which cannot change (a Factor's table is read-only, a
     GibbsDistribution's factors are a tuple), so nothing in it goes stale: another set of factors
     gets another cache (:func:`_cache_of`). It keeps no reference to the factors themselves (each
-    call passes them), so a model given as a list is freed as soon as its factors are.
+    call passes them), so a model given as a list is freed as soon as its factors are. Like the
+    rest of ``pgm``, it is not meant for queries from several threads at once.
     """
 
     def __init__(self, factors: Sequence[Factor]) -> None:
@@ -794,8 +795,8 @@ class EliminationCache:
             steps, eliminated, safe, entries = _plan(
                 slot_vars, bounds, live, own, (), self.card, reader
             )
-            state = _State(slot_vars, bounds, reader, eliminated, safe, [None] * len(steps))
-            found = _Plan(tuple(steps), 0, safe == len(steps), entries, state)
+            state = _State(slot_vars, bounds, reader, eliminated, [None] * len(steps))
+            found = _Plan(tuple(steps), 0, safe, entries, state)
             _put(self._plans, key, found, MAX_PLANS)
         return found
 
@@ -823,7 +824,7 @@ class EliminationCache:
             steps, _, safe, _ = _plan(
                 state.vars[:first], state.bounds[:first], live, order[k:], query, self.card
             )
-            found = _Plan(tuple(steps), k, state.safe_steps >= k and safe == len(steps), 0)
+            found = _Plan(tuple(steps), k, safe, 0)  # (an unsafe first step: an unsafe last)
             _put(self._plans, key, found, MAX_PLANS)
         return found
 
@@ -941,7 +942,7 @@ def _log_range(values: np.ndarray) -> float:
 def _put(store: dict, key: Any, value: Any, limit: int) -> None:
     """``store[key] = value``, first dropping the oldest entry if ``store`` holds ``limit``."""
     if len(store) >= limit:
-        store.pop(next(iter(store)))
+        store.pop(next(iter(store)), None)  # (a weak reference's callback may have taken it)
     store[key] = value
 
 

@@ -297,7 +297,10 @@ def test_without_the_kept_pass_queries_resume_from_its_first_steps(monkeypatch):
             got = variable_elimination(factors, [q], evidence)
             assert np.allclose(got.values, brute_query(factors, card, [q], evidence), rtol=1e-10)
     kept = plans(factors)
-    assert any(p.shared for p in kept if p.state is None)  # resumed plans did start part-way
+    whole = max(len(p.steps) for p in kept if p.state is not None)  # the own passes' length
+    resumed = [p.shared for p in kept if p.state is None]
+    assert all(k < whole for k in resumed)  # none read the whole own pass (no path plans)
+    assert any(resumed)  # but some started part-way, where their order begins as the own one
     assert _cache_of(factors, factors)._pass[2][len(factors) :] == []  # and nothing was kept
 
 
