@@ -1,0 +1,111 @@
+"""mean_field's iterates against a slow oracle, and values surviving mutants changed (issue 15).
+
+The oracle is coordinate ascent on the ELBO written over assignments: for each free variable in
+turn, q_i(x) proportional to exp(sum over factors a containing i of E_q[log phi_a | x_i = x]), the
+expectation by enumerating the other variables of a. Comparing after a fixed number of sweeps
+(tol = 0, before convergence) pins the update order, damping, the start and the ELBO.
+"""
+
+import itertools
+import warnings
+
+import numpy as np
+import pytest
+
+from pgm import Factor, GridMRF
+from pgm.inference.mean_field import mean_field
+
+
+def oracle_mean_field(factors, order, sweeps, q0, damping=0.0):
+    """Coordinate ascent over ``order`` (free variables; the others keep their q0, one-hot for
+    evidence). Returns q and the ELBO sum_a E_q[log phi_a] + sum_i H(q_i)."""
+    q = {v: np.array(p, dtype=float) for v, p in q0.items()}
+
+    def expected_log(f, keep=None, x=None):
+        total = 0.0
+        for xs in itertools.product(*(range(k) for k in f.cardinality)):
+            a = dict(zip(f.variables, xs, strict=True))
+            if keep is not None and a[keep] != x:
+                continue
+            w = np.prod([q[u][a[u]] for u in f.variables if u != keep])
+            if w > 0:  # a zero of phi with positive mass makes the expectation -inf
+                total += w * np.log(f.values[xs]) if f.values[xs] > 0 else -np.inf
+        return total
+
+    for _ in range(sweeps):
+        for v in order:
+            logits = np.array(
+                [
+                    sum(expected_log(f, v, x) for f in factors if v in f.variables)
+                    for x in range(len(q[v]))
+                ]
+            )
+            new = np.exp(logits - logits.max())
+            new /= new.sum()
+            q[v] = (1 - damping) * new + damping * q[v]
+    entropy = sum(-sum(p * np.log(p) for p in q[v] if p > 0) for v in order)
+    return q, sum(expected_log(f) for f in factors) + entropy
+
+
+def small_model(seed):
+    rng = np.random.default_rng(seed)
+    zero = rng.uniform(0.5, 2.0, (2, 3))
+    zero[1, 2] = 0.0  # a zero the updates must steer around
+    return [
+        Factor(["A", "B"], [2, 3], zero, allow_zero=True),
+        Factor(["B", "C", "D"], [3, 2, 2], rng.uniform(0.5, 2.0, (3, 2, 2))),
+        Factor(["C"], [2], rng.uniform(0.5, 2.0, 2)),
+        Factor(["D", "A"], [2, 2], rng.uniform(0.5, 2.0, (2, 2))),
+    ]
+
+
+CARD = {"A": 2, "B": 3, "C": 2, "D": 2}
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.4])
+def test_sweeps_match_the_oracle_with_evidence_and_a_random_start(damping):
+    warnings.simplefilter("error")  # log 0 of the zero entry warns nothing
+    factors = small_model(0)
+    for evidence, seed in (({}, None), ({"C": 1}, None), ({}, 5)):
+        free = [v for v in CARD if v not in evidence]
+        rng = None if seed is None else np.random.default_rng(seed)
+        q0 = {}
+        for v, k in CARD.items():  # the start: uniform, or Dirichlet(1) draws in variable order
+            if v in evidence:
+                q0[v] = np.eye(k)[evidence[v]]
+            else:
+                q0[v] = np.full(k, 1.0 / k) if rng is None else rng.dirichlet(np.ones(k))
+        for sweeps in (1, 2, 3):
+            mf = mean_field(
+                factors, evidence=evidence, max_iters=sweeps, tol=0.0, damping=damping, seed=seed
+            )
+            q, elbo = oracle_mean_field(factors, free, sweeps, q0, damping)
+            assert mf.iterations == sweeps and mf.converged is False
+            for v in CARD:
+                np.testing.assert_allclose(mf.marginal(v).values, q[v], rtol=1e-10, atol=1e-13)
+                assert mf.marginal(v).cardinality == (CARD[v],)
+            assert mf.elbo == pytest.approx(elbo, rel=1e-10)
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.4])
+def test_the_grid_update_is_the_oracle_in_checkerboard_order(damping):
+    # all sites of one colour at once = one at a time in any order (they share no factor)
+    rng = np.random.default_rng(1)
+    rows, cols, k = 2, 3, 3
+    g = GridMRF(
+        rng.normal(0, 1.0, (rows, cols, k)),
+        rng.normal(0, 0.5, (rows, cols - 1, k, k)),
+        rng.normal(0, 0.5, (rows - 1, cols, k, k)),
+    )
+    evidence = {(0, 1): 2}
+    sites = [(r, c) for r in range(rows) for c in range(cols)]
+    order = [s for colour in (0, 1) for s in sites if sum(s) % 2 == colour and s not in evidence]
+    q0 = {s: np.eye(k)[evidence[s]] if s in evidence else np.full(k, 1.0 / k) for s in sites}
+    for sweeps in (1, 2):
+        mf = mean_field(g, evidence=evidence, max_iters=sweeps, tol=0.0, damping=damping)
+        q, elbo = oracle_mean_field(list(g.factors), order, sweeps, q0, damping)
+        assert mf.iterations == sweeps and mf.converged is False
+        for s in sites:
+            np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10, atol=1e-13)
+            assert mf.marginal(s).cardinality == (k,)
+        assert mf.elbo == pytest.approx(elbo, rel=1e-10)
