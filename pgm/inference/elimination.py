@@ -17,6 +17,11 @@ Every intermediate table is held as log phi, each product is formed as an ``eins
 tables exp(log phi - max log phi) and the shifts are added back in log space, so partition functions
 far beyond the float range (a 64 x 64 Ising grid has log Z of order 10^4) stay exact.
 
+Queries on one model share what does not change between them: the order, each query's planned
+einsum steps, and the model's own forward pass, whose results a query reuses wherever its steps
+are the same (:class:`EliminationCache`, in "the fast path" below; issue 12). The plain path
+(:func:`_eliminate`) is what the plans are tested against, and what answers where they cannot.
+
 Example 2.1:
 
 >>> from pgm.examples import mutually_assured_destruction
