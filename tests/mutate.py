@@ -89,10 +89,11 @@ def pinned_tests(module: str) -> str:
     return f"tests/{package}/test_pinned_{name}.py"
 
 
-def test_files(module: str) -> tuple[str, ...]:
-    """``module``'s test subset: its ``TESTS`` entry and its pinned tests, where they exist."""
-    pinned = pinned_tests(module)
-    return (*TESTS[module], pinned) if (ROOT / pinned).is_file() else TESTS[module]
+def test_files(module: str, pinned: bool = True) -> tuple[str, ...]:
+    """``module``'s test subset: its ``TESTS`` entry and (unless ``pinned`` is false, for a
+    "before" run) its pinned tests, where they exist."""
+    path = pinned_tests(module)
+    return (*TESTS[module], path) if pinned and (ROOT / path).is_file() else TESTS[module]
 
 
 def campaign_modules() -> list[str]:
@@ -114,7 +115,7 @@ def _toml(value: object) -> str:
     return repr(value)
 
 
-def _snapshot(module: str) -> Path:
+def _snapshot(module: str, pinned: bool = True) -> Path:
     """A fresh copy of the packages and tests with a pyproject.toml naming ``module``'s campaign."""
     work = OUT / module.removesuffix(".py").replace("/", ".")
     shutil.rmtree(work, ignore_errors=True)
@@ -126,7 +127,7 @@ def _snapshot(module: str) -> Path:
     text = re.sub(r"(?ms)^\[tool\.mutmut\]\n.*?(?=^\[|\Z)", "", text)
     settings = dict(_mutmut_config())
     settings["only_mutate"] = [module]
-    settings["pytest_add_cli_args_test_selection"] = list(test_files(module))
+    settings["pytest_add_cli_args_test_selection"] = list(test_files(module, pinned))
     section = "\n".join(f"{k} = {_toml(v)}" for k, v in settings.items())
     (work / "pyproject.toml").write_text(f"{text.rstrip()}\n\n[tool.mutmut]\n{section}\n")
     return work
@@ -170,9 +171,9 @@ def _diffs(work: Path, gaps: dict[str, str]) -> dict[str, str]:
     return json.loads(proc.stdout)
 
 
-def run_module(module: str, jobs: int) -> dict:
+def run_module(module: str, jobs: int, pinned: bool = True) -> dict:
     """Mutate ``module``, run each mutant against its tests; counts, survivors and their diffs."""
-    work = _snapshot(module)
+    work = _snapshot(module, pinned)
     start = time.monotonic()
     proc = _mutmut(work, "run", "--max-children", str(jobs), log=work / "mutmut.log")
     elapsed = time.monotonic() - start
@@ -234,6 +235,11 @@ def main(argv: list[str] | None = None) -> int:
         "modules", nargs="*", help="e.g. pgm/graph.py (default: the whole campaign)"
     )
     parser.add_argument("--jobs", type=int, default=os.cpu_count() or 2, help="mutants at once")
+    parser.add_argument(
+        "--without-pinned",
+        action="store_true",
+        help="leave out tests/<pkg>/test_pinned_<module>.py (the 'before' rate of tests/MUTATION.md)",
+    )
     args = parser.parse_args(argv)
     modules = args.modules or campaign_modules()
     unknown = [m for m in modules if m not in TESTS]
@@ -242,8 +248,9 @@ def main(argv: list[str] | None = None) -> int:
     OUT.mkdir(parents=True, exist_ok=True)
     results = []
     for module in modules:
-        print(f"=== {module}: {', '.join(test_files(module))}", flush=True)
-        r = run_module(module, args.jobs)
+        pinned = not args.without_pinned
+        print(f"=== {module}: {', '.join(test_files(module, pinned))}", flush=True)
+        r = run_module(module, args.jobs, pinned)
         results.append(r)
         print(
             f"    {r['killed']}/{r['total']} killed ({_rate(r['killed'], r['total'])}) in "

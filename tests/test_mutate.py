@@ -68,6 +68,7 @@ def test_every_pinned_test_file_belongs_to_a_campaign_module_and_joins_its_subse
         name = str(path.relative_to(ROOT))
         assert name in pinned, f"{name} matches no module of the campaign"
         assert name in mutate.test_files(pinned[name])
+        assert mutate.test_files(pinned[name], pinned=False) == mutate.TESTS[pinned[name]]
     assert (
         mutate.pinned_tests("pgm/inference/mean_field.py") == "tests/pgm/test_pinned_mean_field.py"
     )
