@@ -210,3 +210,22 @@ def test_a_marginal_allows_zeros_exactly_where_it_has_one():
     assert bp.marginal("C").values[1] == 0.0 and bp.marginal("C").allow_zero is True
     for v in "ABD":
         assert bp.marginal(v).values.min() > 0 and bp.marginal(v).allow_zero is False
+
+
+def test_impossible_evidence_that_bp_cannot_see_is_refused_up_front():
+    # Given A = 1, B, C, D must be pairwise different: an odd cycle of "not equal" constraints,
+    # impossible with two states, yet BP's messages all stay uniform (no zero to notice). The
+    # exact check before BP is what refuses it.
+    def not_equal_if_a(u, w):
+        t = np.ones((2, 2, 2))
+        t[1, 0, 0] = t[1, 1, 1] = 0.0
+        return Factor(["A", u, w], [2, 2, 2], t, allow_zero=True)
+
+    factors = [not_equal_if_a("B", "C"), not_equal_if_a("C", "D"), not_equal_if_a("D", "B")]
+    assert belief_propagation(factors).converged  # A = 0 is possible
+    message = (
+        "belief propagation: the evidence {'A': 1} has probability zero under the model, "
+        "so P(x | e) is undefined"
+    )
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        belief_propagation(factors, evidence={"A": 1})
