@@ -12,12 +12,13 @@
    simple reward). Stated return: the learned policy's mean per-robot episode return, over 32
    fresh seeded episodes of the batched ``FlockingEnv``, reaches ``FLOCK_TARGET`` = 20, where the
    zero action and uniformly random accelerations score below 0 (printed beside it; seed 0 on a
-   loaded 2-core machine: PPO 57.3, zero -0.59, random -2.74, 114-144 s of training; seed 1:
-   65.5, -0.60, -4.93).
+   loaded 2-core machine: PPO 60.1, zero -0.59, random -2.74, 127 s of training).
 
 supersuit 3.11's SB3 wrapper has no ``seed()``, so ``PPO(..., seed=s)`` fails on it
-(``AttributeError: 'ConcatVecEnv' object has no attribute 'seed'``): the run seeds SB3 with
-``set_random_seed`` and the environment through its own ``seed``.
+(``AttributeError: 'ConcatVecEnv' object has no attribute 'seed'``), and ``concat_vec_envs_v1``
+copies the env by pickling, so unseeded copies replay the same episodes: the run seeds SB3 with
+``set_random_seed`` and the copies through the inner ``ConcatVecEnv.reset(seed=s)`` (copy i gets
+s + i).
 
 One torch thread (shared 2-core machines). Run: ``.venv/bin/python tests/bench/bench_sb3.py``
 (``--quick`` for a smoke run).
@@ -93,6 +94,7 @@ def flocking(steps: int, seed: int) -> bool:
     t0 = time.perf_counter()
     markov = ss.pettingzoo_env_to_vec_env_v1(FlockingParallelEnv(cfg, seed=seed))
     vec = ss.concat_vec_envs_v1(markov, 4, num_cpus=0, base_class="stable_baselines3")
+    vec.venv.reset(seed=seed)  # its copies are pickled clones, one generator state: seed i + s each
     set_random_seed(seed)
     model = PPO("MlpPolicy", vec, n_steps=256, batch_size=256, verbose=0)
     model.learn(steps)
