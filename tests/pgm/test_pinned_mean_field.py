@@ -100,12 +100,48 @@ def test_the_grid_update_is_the_oracle_in_checkerboard_order(damping):
     evidence = {(0, 1): 2}
     sites = [(r, c) for r in range(rows) for c in range(cols)]
     order = [s for colour in (0, 1) for s in sites if sum(s) % 2 == colour and s not in evidence]
-    q0 = {s: np.eye(k)[evidence[s]] if s in evidence else np.full(k, 1.0 / k) for s in sites}
-    for sweeps in (1, 2):
-        mf = mean_field(g, evidence=evidence, max_iters=sweeps, tol=0.0, damping=damping)
-        q, elbo = oracle_mean_field(list(g.factors), order, sweeps, q0, damping)
-        assert mf.iterations == sweeps and mf.converged is False
-        for s in sites:
-            np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10, atol=1e-13)
-            assert mf.marginal(s).cardinality == (k,)
-        assert mf.elbo == pytest.approx(elbo, rel=1e-10)
+    for seed in (None, 4):
+        start = (
+            None
+            if seed is None
+            else np.random.default_rng(seed).dirichlet(np.ones(k), (rows, cols))
+        )
+        q0 = {
+            s: np.eye(k)[evidence[s]]
+            if s in evidence
+            else (np.full(k, 1.0 / k) if start is None else start[s])
+            for s in sites
+        }
+        for sweeps in (1, 2):
+            mf = mean_field(
+                g, evidence=evidence, max_iters=sweeps, tol=0.0, damping=damping, seed=seed
+            )
+            q, elbo = oracle_mean_field(list(g.factors), order, sweeps, q0, damping)
+            assert mf.iterations == sweeps and mf.converged is False
+            for s in sites:
+                np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10, atol=1e-13)
+                assert mf.marginal(s).cardinality == (k,)
+            assert mf.elbo == pytest.approx(elbo, rel=1e-10)
+
+
+def test_a_fixed_point_with_tol_zero_is_not_convergence():
+    flat = GridMRF(np.zeros((2, 2, 2)), np.zeros((2, 1, 2, 2)), np.zeros((1, 2, 2, 2)))
+    for method in ("grid", "generic"):
+        mf = mean_field(flat, tol=0.0, max_iters=3, method=method)  # change 0 is not below 0
+        assert mf.converged is False and mf.iterations == 3
+
+
+def test_a_single_site_grid_has_one_colour_empty():
+    unary = np.array([[[0.0, 1.0, 3.0]]])
+    mf = mean_field(GridMRF(unary, np.zeros((1, 0, 3, 3)), np.zeros((0, 1, 3, 3))))
+    p = np.exp(-unary[0, 0])
+    np.testing.assert_allclose(mf.marginal((0, 0)).values, p / p.sum(), rtol=1e-12)
+    assert mf.converged is True and mf.iterations == 2
+
+
+def test_marginal_array_needs_equal_cardinalities():
+    mf = mean_field(small_model(0))
+    with pytest.raises(
+        ValueError, match="^marginal_array needs equal cardinalities; use marginals$"
+    ):
+        mf.marginal_array()
