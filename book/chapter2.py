@@ -268,8 +268,8 @@ PIXEL_PANELS = {
     "clean": ((1, 1), "clean image (the truth)"),
 }
 ISING_PANELS = {
-    "sample": ((0, 0), "Gibbs sample, chain 1"),
-    "estimate": ((1, 0), "running estimate of P(x_i = 1)"),
+    "sample": ((0, 0), "sample (chain 1)"),
+    "estimate": ((1, 0), "running estimate"),
     "exact": ((2, 0), "exact P(x_i = 1)"),
 }
 GAP = 0.25  # of an image's width, between panels

@@ -312,8 +312,14 @@ def write_recording(
         log_grid(rec, f"figure_3_3/{name}", mdp, v, policy, title)
     vi_plot.log_axes(rec)
     for s, label in enumerate(states):
-        vi_plot.log_line(
-            rec, f"{label[0]}{label[1]}", k, history[:, s], series_colour(4 + s), f"v_k{label}"
+        vi_plot.log_line(  # widths fall so that equal curves ((1,2) and (2,1) under pi*) both show
+            rec,
+            f"{label[0]}{label[1]}",
+            k,
+            history[:, s],
+            series_colour(4 + s),
+            f"v_k{label}",
+            width=3.5 - 0.75 * s,
         )
     vi_plot.log_legend(rec)
     for _task, (plot, means) in training.items():

@@ -49,7 +49,7 @@ from rl.dec_pomdp import (
 )
 from rl.envs.box_pushing import _MOVES, CELL_VALUES, DIRECTIONS, BoxPushingBatch, BoxPushingEnv
 from rl.pomdp import belief_trajectory, condition_belief, noisy_treasure_hunt, sample_episode
-from rl.reinforce_algorithms import discounted_returns
+from rl.reinforce_algorithms import History, discounted_returns
 
 R1, R2 = "robot_1", "robot_2"
 
@@ -461,6 +461,17 @@ def experiment_section(book: Checks, iterations: int, seeds: int) -> dict:
 
 # %%
 # ------------------------------------------------------------------------------------ recording
+SMOOTHING = 5  # iterations in the running mean of the box-pushing curves
+
+
+def _smoothed_mean(curves: list[np.ndarray]) -> np.ndarray:
+    """The mean over seeds (cut to the shortest run), then the trailing running mean of
+    ``SMOOTHING`` iterations that rl's ``History.running_mean`` takes of episode returns."""
+    n = min(len(c) for c in curves)
+    mean = np.mean([c[:n] for c in curves], axis=0)
+    return History("mean over seeds", episode_returns=list(mean)).running_mean(SMOOTHING)
+
+
 def write_recording(path: Path, belief, tiger, experiment) -> Path:
     import rerun as rr
     import rerun.blueprint as rrb
@@ -483,7 +494,7 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
     settings = [(k, runs) for k, runs in experiment.items() if any(len(r["curve"]) for r in runs)]
     if settings:
         values = np.concatenate(
-            [r["curve"] for _, runs in settings for r in runs if len(r["curve"])]
+            [_smoothed_mean([r["curve"] for r in runs if len(r["curve"])]) for _, runs in settings]
         )
         lo, hi = float(values.min()), float(values.max())
         longest = max(len(r["curve"]) for _, runs in settings for r in runs)
@@ -492,7 +503,7 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
             x_range=(0, max(longest - 1, 1)),
             y_range=(lo - 0.05 * (hi - lo + 1e-9), hi + 0.05 * (hi - lo + 1e-9)),
             x_label="training iteration (128 episodes each)",
-            y_label="box pushing: robot 1's mean return",
+            y_label=f"robot 1's mean return (mean of seeds, {SMOOTHING}-iteration running mean)",
             legend_width=1.7,
         )
     blueprint = figure_blueprint(
@@ -626,15 +637,11 @@ def write_recording(path: Path, belief, tiger, experiment) -> Path:
     for plot in training_plots.values():
         plot.log_axes(rec)
         for i, (setting, runs) in enumerate(settings):
-            for seed, run in enumerate(runs):
-                if len(run["curve"]) == 0:
-                    continue
-                c = run["curve"]
-                label = setting if seed == 0 else f"{setting} (seed {seed})"
-                plot.log_line(
-                    rec, f"{setting.replace('+', '_')}/seed_{seed}", np.arange(len(c)), c,
-                    series_colour(3 + i), label, width=1.5 if seed == 0 else 0.75,
-                )  # fmt: skip
+            curve = _smoothed_mean([r["curve"] for r in runs if len(r["curve"])])
+            plot.log_line(
+                rec, setting.replace("+", "_"), np.arange(len(curve)), curve,
+                series_colour(3 + i), f"{setting} ({len(runs)} seed{'s' * (len(runs) > 1)})",
+            )  # fmt: skip
         plot.log_legend(rec)
     log_description(rec, DESCRIPTION)
     rec.flush()
@@ -652,7 +659,8 @@ actions: G the goal, b the small box, B the big box (two cells), R1 and R2 the r
 Bottom left: Dec-Tiger, two independent REINFORCE learners per horizon (one colour per seed,
 the same in both plots), the batch's mean return per update beside the exact optimum (grey).
 Bottom right: box pushing's credit-assignment experiment, robot 1's mean return per iteration
-for each reward setting (random, global, local, local + communication).
+for each trained reward setting (global, local, local + communication; the mean over seeds,
+smoothed over 5 iterations).
 """
 
 

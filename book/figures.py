@@ -95,7 +95,7 @@ RECORDINGS = (
     Recording("chapter4", _chapter4, ("Figure 4.3",), "step"),
     Recording("figure_5_2", _figure_5_2, ("Figure 5.2",)),
     Recording("figure_6_1", _figure_6_1, ("Figure 6.1",)),
-    Recording("chapter6_flock", _figure_6_2, ("Figure 6.2",), "step", 50),
+    Recording("chapter6_flock", _figure_6_2, ("Figure 6.2",), "step"),
 )
 
 

@@ -1,5 +1,6 @@
 """book/chapter4.py runs, pins every check (agreements and errata) and writes its recording."""
 
+import pytest
 from rerun.chunk import RrdReader
 
 import book.chapter4 as chapter4
@@ -60,5 +61,16 @@ def test_chapter4_checks_errata_table_and_recording(tmp_path, capsys):
     ]
     assert len(strips[0]) == 400 and rows["/dec_tiger/h3/series/seed_2"] == 1
     assert rows["/dec_tiger/h4/series/optimum"] == 1 and rows["/dec_tiger/h4/legend"] == 1
-    assert rows["/training/series/local_comm/seed_0"] == 1
+    assert rows["/training/series/local_comm"] == 1  # the mean over seeds, smoothed
     assert rows["/description"] == 1
+
+
+def test_box_pushing_curves_are_the_mean_over_seeds_smoothed():
+    import numpy as np
+
+    a, b = np.arange(8.0), np.arange(10.0) ** 2
+    got = chapter4._smoothed_mean([a, b])
+    mean = (a + b[:8]) / 2  # cut to the shortest run
+    k = chapter4.SMOOTHING
+    want = [mean[max(0, i + 1 - k) : i + 1].mean() for i in range(8)]
+    assert got == pytest.approx(want)

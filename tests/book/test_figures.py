@@ -100,7 +100,7 @@ EXPECTED_ROWS = {
     "chapter4": {
         "/belief/labels": 7,
         "/dec_tiger/h4/series/seed_0": 1,
-        "/training/series/global/seed_0": 1,
+        "/training/series/global": 1,
     },
     "figure_5_2": {"/figure_5_2/series/psi_d": 1, "/figure_5_2/legend": 1},
     "figure_6_1": {
