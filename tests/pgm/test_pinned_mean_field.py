@@ -84,6 +84,7 @@ def test_sweeps_match_the_oracle_with_evidence_and_a_random_start(damping):
             for v in CARD:
                 np.testing.assert_allclose(mf.marginal(v).values, q[v], rtol=1e-10, atol=1e-13)
                 assert mf.marginal(v).cardinality == (CARD[v],)
+                assert mf.marginal(v).allow_zero is bool((q[v] == 0).any())
             assert mf.elbo == pytest.approx(elbo, rel=1e-10)
 
 
@@ -121,6 +122,7 @@ def test_the_grid_update_is_the_oracle_in_checkerboard_order(damping):
             for s in sites:
                 np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10, atol=1e-13)
                 assert mf.marginal(s).cardinality == (k,)
+                assert mf.marginal(s).allow_zero is (s in evidence)  # one-hot: zeros
             assert mf.elbo == pytest.approx(elbo, rel=1e-10)
 
 
