@@ -246,7 +246,7 @@ def write_recording(
     k = np.arange(len(history))
     vi_plot = Plot(
         "value_iteration",
-        x_range=(0, len(history) - 1),
+        x_range=(0, max(len(history) - 1, 1)),
         y_range=(float(history.min()) - 0.5, float(history.max()) + 0.5),
         x_label="value-iteration sweep k",
         y_label="v_k(s)",

@@ -474,6 +474,8 @@ def test_invalid_arguments():
 
 
 def test_chapter3_training_section_writes_learning_curves(tmp_path):
+    from rerun.chunk import RrdReader
+
     import book.chapter3 as chapter3
     from book.common import Checks, recording_rows
 
@@ -489,6 +491,12 @@ def test_chapter3_training_section_writes_learning_curves(tmp_path):
     v = rl.policy_evaluation(mdp, rl.uniform_policy(mdp))
     chapter3.write_recording(path, {"u": ("u", mdp, v, None)}, v[None], mdp.states, curves)
     rows = recording_rows(path)
-    for name, h in curves.items():
-        assert rows[f"/training/{name}/return"] == len(h.episode_returns) > 0
-        assert rows[f"/training/{name}/mean_return"] == len(h.episode_returns)
+    strips = {}
+    for chunk in RrdReader(str(path)).stream().to_chunks():
+        if "/series/" in str(chunk.entity_path):
+            (row,) = chunk.to_record_batch().column("LineStrips2D:strips").to_pylist()
+            strips[str(chunk.entity_path)] = row[0]
+    for name, h in curves.items():  # a static plot of the running mean, a point per episode
+        task, algorithm = name.split("/")
+        assert rows[f"/training/{task}/series/{algorithm}"] == 1
+        assert len(strips[f"/training/{task}/series/{algorithm}"]) == len(h.episode_returns) > 0
