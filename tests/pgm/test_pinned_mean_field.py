@@ -147,3 +147,52 @@ def test_marginal_array_needs_equal_cardinalities():
         ValueError, match="^marginal_array needs equal cardinalities; use marginals$"
     ):
         mf.marginal_array()
+
+
+def test_messages_state_names_and_the_up_front_evidence_check():
+    import re
+
+    from pgm.examples import mutually_assured_destruction
+
+    def exactly(message):
+        return "^" + re.escape(message) + "$"
+
+    with pytest.raises(ValueError, match=exactly("mean field needs at least one factor")):
+        mean_field([])
+
+    def not_equal_if_a(u, w):  # given A = 1, an odd cycle of not-equal constraints
+        t = np.ones((2, 2, 2))
+        t[1, 0, 0] = t[1, 1, 1] = 0.0
+        return Factor(["A", u, w], [2, 2, 2], t, allow_zero=True)
+
+    factors = [not_equal_if_a("B", "C"), not_equal_if_a("C", "D"), not_equal_if_a("D", "B")]
+    message = (
+        "mean field: the evidence {'A': 1} has probability zero under the model, so P(x | e) is "
+        "undefined"
+    )
+    with pytest.raises(ValueError, match=exactly(message)):
+        mean_field(factors, evidence={"A": 1})
+    for kwargs, message in [
+        ({"max_iters": 2.5}, "max_iters must be a positive integer; got 2.5"),
+        ({"max_iters": True}, "max_iters must be a positive integer; got True"),
+        ({"tol": -1}, "tol must be a non-negative number; got -1"),
+        ({"tol": "a"}, "tol must be a non-negative number; got 'a'"),
+        ({"damping": 1.0}, "damping must be in [0, 1); got 1.0"),
+        ({"damping": "a"}, "damping must be in [0, 1); got 'a'"),
+        ({"method": "x"}, "method must be 'auto', 'generic' or 'grid'; got 'x'"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            mean_field(factors, **kwargs)
+    named = mean_field(mutually_assured_destruction(state_names=True), evidence={"A": "attack"})
+    plain = mean_field(mutually_assured_destruction(), evidence={"A": 1})
+    np.testing.assert_array_equal(named.marginal("B").values, plain.marginal("B").values)
+
+
+def test_the_grid_softmax_is_per_site():
+    # one site's energies far above the others': a shared shift would underflow it to 0 / 0
+    unary = np.zeros((1, 2, 2))
+    unary[0, 0] = [1000.0, 1001.0]
+    g = GridMRF(unary, np.zeros((1, 1, 2, 2)), np.zeros((0, 2, 2, 2)))
+    mf = mean_field(g)
+    np.testing.assert_allclose(mf.marginal((0, 0)).values, [1 / (1 + np.exp(-1)), 1 / (1 + np.e)])
+    np.testing.assert_allclose(mf.marginal((0, 1)).values, [0.5, 0.5])
