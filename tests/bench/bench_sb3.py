@@ -12,7 +12,8 @@
    simple reward). Stated return: the learned policy's mean per-robot episode return, over 32
    fresh seeded episodes of the batched ``FlockingEnv``, reaches ``FLOCK_TARGET`` = 20, where the
    zero action and uniformly random accelerations score below 0 (printed beside it; seed 0 on a
-   loaded 2-core machine: PPO 60.1, zero -0.59, random -2.74, 127 s of training).
+   loaded 2-core machine: PPO 60.1, zero -0.59, random -2.74, 127 s of training; seed 1: 66.7,
+   -0.60, -4.93, 91 s).
 
 supersuit 3.11's SB3 wrapper has no ``seed()``, so ``PPO(..., seed=s)`` fails on it
 (``AttributeError: 'ConcatVecEnv' object has no attribute 'seed'``), and ``concat_vec_envs_v1``
