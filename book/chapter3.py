@@ -4,10 +4,10 @@
 value (✓ where they agree, ERRATUM where the report is wrong and why), the optimal policy of the
 treasure hunt from policy and value iteration, and writes ``runs/chapter3.rrd``: the grid's values
 under the uniform policy (Figure 3.3; infinite horizon and the 10-step task) and under the optimal
-policy, with its arrows, and value iteration's sweeps as time series. Open it with
+policy, with its arrows, and value iteration's sweeps as a plot. Open it with
 ``rerun runs/chapter3.rrd``. Its last section (Section 3.2.3) trains REINFORCE (Algorithm 1) and
 REINFORCE with baseline (Algorithm 2) on the treasure hunt and on CartPole-v1 for a few seconds and
-adds both learning curves to the recording (``/training/...``).
+adds both learning curves to the recording (``/training/...``, static plots with titled axes).
 """
 
 # %%

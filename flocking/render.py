@@ -6,18 +6,22 @@ files); open one with ``rerun FILE.rrd``.
 
 Episode layout (entity paths under ``/world``, one row per logged step on the ``step`` timeline):
 
-===================== ================ ============================================================
-entity                archetype        what
-===================== ================ ============================================================
-/world/arena          LineStrips2D     the arena's walls (static)
-/world/obstacles      Points2D         obstacles, filled discs of their radius (logged on reset)
-/world/robots         Points2D         robots, filled discs of their radius; red once collided
-/world/target         Points2D         the flocking target p_c (light green, as in Figure 6.2)
-/world/lidar/rays     LineStrips2D     each LIDAR ray, from where it starts to its reading
-/world/lidar/hits     Points2D         the ray ends (Figure 6.2's "black lines with dots")
-/world/actions        Arrows2D         each robot's acceleration, scaled by ``action_scale``
-/metrics/<name>       Scalars          per-step metrics (success rate, flocking order, reward ...)
-===================== ================ ============================================================
+======================== ================ =========================================================
+entity                   archetype        what
+======================== ================ =========================================================
+/world                   Transform3D      with ``follow``: -(the flock's centre), the view's camera
+/world/arena             LineStrips2D     the arena's walls (static)
+/world/obstacles         Points2D         obstacles, filled discs of their radius (logged on reset)
+/world/robots            Points2D         robots, filled discs of their radius; red once collided
+/world/target            Points2D         the flocking target p_c (light green, as in Figure 6.2)
+/world/lidar/rays        LineStrips2D     the LIDAR rays that hit something (reading < range)
+/world/lidar/hits        Points2D         their ends (Figure 6.2's "black lines with dots")
+/world/actions           Arrows2D         each robot's acceleration, scaled by ``action_scale``
+/legend/panel, /key      Image, Points2D  the key to the markers, on an opaque panel (static)
+/metrics/<name>/...      a Plot           per-step metrics, each a titled static plot (at close)
+/metrics/<name>/now      Points2D         the current step's value on that plot
+/description             TextDocument     which report figure it is, what it shows
+======================== ================ =========================================================
 
 Figure 5.2 is a static :class:`Plot` in a 2D view (Rerun's time-series views plot against the one
 active timeline and title no axis): ``/figure_5_2/series/psi_d`` over d_ij in metres, its floor
