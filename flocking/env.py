@@ -85,7 +85,7 @@ from flocking.config import FlockingConfig
 from flocking.energies import GibbsCoefficients
 from flocking.geometry import distances, neighbourhoods
 from flocking.rewards import RewardInputs, RewardScheme, make_reward_scheme
-from flocking.sensors import lidar, ray_directions
+from flocking.sensors import _lidar, ray_directions
 from flocking.world import World
 
 __all__ = ["FlockingEnv"]
@@ -163,6 +163,7 @@ class FlockingEnv:
         self.max_neighbours = cfg.max_neighbours
         self._steps = torch.zeros(n_envs, dtype=torch.long, device=self.device)
         dirs = ray_directions(cfg.lidar_rays, self.device)
+        self._ray_directions = dirs
         mags = torch.tensor(cfg.gibbs_magnitudes, device=self.device, dtype=torch.float32)
         self._discrete_table = (mags.view(-1, 1, 1) * dirs.unsqueeze(0)).reshape(-1, 2)  # [m·l, 2]
         self._prev_dist = self._initial_dist(n_envs)
@@ -214,16 +215,17 @@ class FlockingEnv:
         return torch.zeros(n, self.config.n_agents, 2, device=self.device)
 
     def _sense(self) -> Tensor:
+        """`flocking.sensors.lidar` of the world's state, without its input checks (the world's
+        centres are finite tensors of the right shapes) and with the ray directions made once."""
         cfg, w = self.config, self.world
-        return lidar(
+        return _lidar(
             w.positions,
             w.obstacles,
             cfg.obstacle_radius,
-            n_rays=cfg.lidar_rays,
-            max_range=cfg.lidar_range,
-            ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
-            robot_radius=cfg.agent_radius,
-            see_robots=self.reward_scheme.lidar_sees_robots,
+            self._ray_directions,
+            cfg.lidar_range,
+            cfg.agent_radius if cfg.lidar_from_surface else 0.0,
+            cfg.agent_radius if self.reward_scheme.lidar_sees_robots else None,
         )
 
     def _distances(self) -> tuple[Tensor, Tensor]:

@@ -111,23 +111,30 @@ def cast_rays(
 def _cast(
     origins: Tensor,
     centres: Tensor,
-    radius: float,
+    radius: float | Tensor,
     directions: Tensor,
     max_range: float,
     ray_start: float,
-    exclude_self: bool,
+    exclude_self: bool | int,
 ) -> Tensor:
-    """`cast_rays` on validated arguments."""
+    """`cast_rays` on validated arguments.
+
+    ``radius`` is one float, or a float per circle ``[M]`` (one cast over robots and obstacles
+    at once). ``exclude_self``: False, True (the circles are the robots), or the column at which
+    the robots start among the circles (robot i is circle ``exclude_self + i``).
+    """
     E, N, _ = origins.shape
     M = centres.shape[1]
     L = directions.shape[0]
     out = torch.full((E * N, L), float(max_range), device=origins.device, dtype=origins.dtype)
     if M == 0 or N == 0:
         return out.view(E, N, L)
-    reach = ray_start + max_range + radius
+    per_circle = isinstance(radius, Tensor)
+    reach = ray_start + max_range + (radius.to(origins.dtype) if per_circle else radius)
     near = near_mask(origins, centres, reach)  # a superset; every kept pair is cast exactly
-    if exclude_self:
-        near &= ~torch.eye(N, dtype=torch.bool, device=origins.device)
+    if exclude_self is not False:
+        first = 0 if exclude_self is True else int(exclude_self)
+        near[:, :, first : first + N] &= ~torch.eye(N, dtype=torch.bool, device=origins.device)
     pairs = near.nonzero()  # [P, 3] = (env, robot, circle)
     if pairs.shape[0] == 0:
         return out.view(E, N, L)
@@ -136,7 +143,12 @@ def _cast(
         0, e * N + i
     )  # [P, 2], c - p_i
     b = u @ directions.T  # [P, L], u·e_k
-    h2 = radius * radius - ((u * u).sum(-1, keepdim=True) - b * b)  # R² − perpendicular distance²
+    # R² as a float32 of the float64 square, per pair or once: the same value either way
+    if per_circle:
+        r2 = (radius.double() ** 2).to(b.dtype).index_select(0, m).unsqueeze(-1)
+    else:
+        r2 = radius * radius
+    h2 = r2 - ((u * u).sum(-1, keepdim=True) - b * b)  # R² − perpendicular distance²
     h = torch.sqrt(h2.clamp_min(0.0))
     hit = (h2 >= 0) & (b + h >= ray_start)
     reading = torch.where(hit, (b - h - ray_start).clamp(0.0, max_range), max_range)
@@ -182,8 +194,28 @@ def lidar(
             raise ValueError("robot_radius is required when see_robots=True")
         _check_length("robot_radius", robot_radius)
     directions = ray_directions(n_rays, positions.device, positions.dtype)
-    out = _cast(positions, obstacles, obstacle_radius, directions, max_range, ray_start, False)
-    if see_robots:
-        robots = _cast(positions, positions, robot_radius, directions, max_range, ray_start, True)
-        out = torch.minimum(out, robots)
-    return out
+    radius = robot_radius if see_robots else None
+    return _lidar(positions, obstacles, obstacle_radius, directions, max_range, ray_start, radius)
+
+
+def _lidar(
+    positions: Tensor,
+    obstacles: Tensor,
+    obstacle_radius: float,
+    directions: Tensor,
+    max_range: float,
+    ray_start: float,
+    robot_radius: float | None,
+) -> Tensor:
+    """`lidar` on checked arguments (robots seen iff ``robot_radius`` is given); the env's call.
+
+    Robots and obstacles are cast in one go: the same readings as the minimum of the two casts
+    (`cast_rays` each; tests compare), with one pair search instead of two.
+    """
+    if robot_radius is None:
+        return _cast(positions, obstacles, obstacle_radius, directions, max_range, ray_start, False)
+    O, N = obstacles.shape[1], positions.shape[1]
+    radii = torch.tensor([obstacle_radius] * O + [robot_radius] * N, dtype=torch.float64)
+    circles = torch.cat((obstacles, positions), 1)
+    radii = radii.to(positions.device)
+    return _cast(positions, circles, radii, directions, max_range, ray_start, O)

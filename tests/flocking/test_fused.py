@@ -199,3 +199,23 @@ def test_the_fused_step_is_the_default():
     from flocking.world import World
 
     assert World(FlockingConfig(), 1).fused is True
+
+
+# ---------------------------------------------------------------- LIDAR: one cast for robots and obstacles
+@pytest.mark.parametrize("ray_start", [0.0, 0.05])
+@pytest.mark.parametrize(("n", "o"), [(10, 10), (30, 50), (4, 0), (1, 3)])
+def test_one_cast_equals_the_minimum_of_two(n, o, ray_start):
+    from flocking.sensors import cast_rays, lidar, ray_directions
+
+    g = torch.Generator().manual_seed(n + o)
+    p = torch.rand(6, n, 2, generator=g) * 1.5  # crowded: robots and obstacles in reach
+    obstacles = torch.rand(6, o, 2, generator=g) * 1.5
+    p[0, 0] = obstacles[0, 0] if o else p[0, 0]  # a robot inside an obstacle reads 0
+    got = lidar(p, obstacles, 0.1, ray_start=ray_start, robot_radius=0.05, see_robots=True)
+    dirs = ray_directions(12)
+    want = torch.minimum(
+        cast_rays(p, obstacles, 0.1, dirs, 0.2, ray_start),
+        cast_rays(p, p, 0.05, dirs, 0.2, ray_start, exclude_self=True),
+    )
+    assert torch.equal(got, want)
+    assert (got < 0.2).any() and (got == 0.2).any()
