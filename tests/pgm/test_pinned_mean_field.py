@@ -196,3 +196,34 @@ def test_the_grid_softmax_is_per_site():
     mf = mean_field(g)
     np.testing.assert_allclose(mf.marginal((0, 0)).values, [1 / (1 + np.exp(-1)), 1 / (1 + np.e)])
     np.testing.assert_allclose(mf.marginal((0, 1)).values, [0.5, 0.5])
+
+
+def test_hard_constraints_from_a_uniform_start_and_grid_only_options():
+    import re
+
+    equal = Factor(["A", "B"], [2, 2], np.eye(2), allow_zero=True)  # A = B, possible
+    message = (
+        "mean field: every state of 'A' meets a zero of the model under the current q "
+        "(E_q[log phi] = -inf), so q_i has no update; mean field cannot follow these hard "
+        "constraints from this start (try another seed, or belief_propagation / gibbs_sampling)"
+    )
+    with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
+        mean_field([equal])
+    with pytest.raises(ValueError, match="^" + re.escape("method='grid' needs a GridMRF model")):
+        mean_field([equal], method="grid")
+
+
+def test_generic_on_a_grid_is_the_oracle_in_row_major_order_and_the_default_is_500_sweeps():
+    rng = np.random.default_rng(2)
+    g = GridMRF(
+        rng.normal(0, 1.0, (2, 2, 2)),
+        rng.normal(0, 0.5, (2, 1, 2, 2)),
+        rng.normal(0, 0.5, (1, 2, 2, 2)),
+    )
+    sites = [(r, c) for r in range(2) for c in range(2)]
+    mf = mean_field(g, max_iters=1, tol=0.0, method="generic")
+    q, _ = oracle_mean_field(list(g.factors), sites, 1, {s: np.full(2, 0.5) for s in sites})
+    for s in sites:
+        np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10)
+    for method in ("grid", "generic"):
+        assert mean_field(g, tol=0.0, method=method).iterations == 500
