@@ -334,7 +334,8 @@ def figure_blueprint(
     main_share: float = 3.0,
 ) -> rrb.Blueprint:
     """The blueprint every recording uses: the figure's views beside its description panel,
-    the blueprint and selection panels collapsed, the time panel on ``timeline`` (collapsed)."""
+    the blueprint and selection panels collapsed, the time panel on ``timeline`` (collapsed), or
+    hidden when everything is static (``timeline=None``)."""
     return rrb.Blueprint(
         rrb.Horizontal(
             main,
@@ -343,7 +344,10 @@ def figure_blueprint(
         ),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(state="collapsed", timeline=timeline),
+        # static-only recordings need no time panel; the others open on their one timeline
+        rrb.TimePanel(state="hidden")
+        if timeline is None
+        else rrb.TimePanel(state="collapsed", timeline=timeline),
     )
 
 
