@@ -344,7 +344,8 @@ positive and red for negative. Left: the uniform policy with gamma = 1 solved as
 actually poses; right: the optimal policy from policy iteration, its greedy action as an arrow.
 The start is (1,1), the pit (1,2), the diamond (2,2).
 
-Bottom left: value iteration's v_k(s) for each state, sweep by sweep (Section 3.2).
+Bottom left: value iteration's v_k(s) for each state, sweep by sweep (Section 3.2); v*(1,2) and
+v*(2,1) are equal, so those two curves overlap (the wider one drawn beneath).
 Bottom middle and right: REINFORCE (Algorithm 1) and REINFORCE with baseline (Algorithm 2),
 the mean return over the last 20 episodes, on the treasure hunt and on CartPole-v1 (Section 3.2.3);
 each algorithm keeps its colour in both plots.
