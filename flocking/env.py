@@ -200,11 +200,38 @@ class FlockingEnv:
             low = np.concatenate([np.full(6, -inf), np.zeros(l)]).astype(np.float32)
             high = np.concatenate([np.full(6, inf), np.full(l, cfg.lidar_range)]).astype(np.float32)
             self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        # batched over robots, then environments: [E, N, ...]
-        self.action_space = batch_space(batch_space(self.single_action_space, N), self.n_envs)
-        self.observation_space = batch_space(
-            batch_space(self.single_observation_space, N), self.n_envs
-        )
+        # The batched spaces are built on first use (the `action_space` / `observation_space`
+        # properties): Gymnasium's batch_space stores full-size low/high bounds, 200 MB for the
+        # neighbour actions alone at 8192 envs of 10 robots, which a run that never asks for
+        # them should not pay for (it was most of the Gibbs scheme's peak memory).
+        self._action_space: spaces.Space | None = None
+        self._observation_space: spaces.Space | None = None
+
+    def _batched(self, single: spaces.Space) -> spaces.Space:
+        """``single`` batched over robots, then environments: [E, N, ...]."""
+        return batch_space(batch_space(single, self.config.n_agents), self.n_envs)
+
+    @property
+    def action_space(self) -> spaces.Space:
+        """The batched action space ``[E, N, ...]`` (built on first access)."""
+        if self._action_space is None:
+            self._action_space = self._batched(self.single_action_space)
+        return self._action_space
+
+    @action_space.setter
+    def action_space(self, space: spaces.Space) -> None:
+        self._action_space = space
+
+    @property
+    def observation_space(self) -> spaces.Space:
+        """The batched observation space ``[E, N, ...]`` (built on first access)."""
+        if self._observation_space is None:
+            self._observation_space = self._batched(self.single_observation_space)
+        return self._observation_space
+
+    @observation_space.setter
+    def observation_space(self, space: spaces.Space) -> None:
+        self._observation_space = space
 
     # ------------------------------------------------------------------ helpers
     def _initial_dist(self, n: int) -> Tensor:
@@ -284,8 +311,10 @@ class FlockingEnv:
             index[:, :, :k] = torch.where(ok, idx, -1)
         own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
         rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
-        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4) - own.unsqueeze(2)
-        rel = torch.where(mask.unsqueeze(-1), rel, 0.0)  # (p_j − p_i, v_j − v_i), 0 where empty
+        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
+        rel.sub_(own.unsqueeze(2)).masked_fill_(
+            ~mask.unsqueeze(-1), 0.0
+        )  # (p_ji, v_ji), 0 if empty
         prev = self._prev_dist
         n_a = prev.shape[-1]
         table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))

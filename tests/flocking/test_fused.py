@@ -219,3 +219,17 @@ def test_one_cast_equals_the_minimum_of_two(n, o, ray_start):
     )
     assert torch.equal(got, want)
     assert (got < 0.2).any() and (got == 0.2).any()
+
+
+# ---------------------------------------------------------------- batched spaces on first use
+def test_batched_spaces_are_built_on_first_use_and_equal_batch_space():
+    from gymnasium.vector.utils import batch_space
+
+    env = FlockingEnv(FlockingConfig(n_agents=3, n_obstacles=2), 4, reward="gibbs", seed=0)
+    assert env._observation_space is None and env._action_space is None  # nothing built yet
+    want = batch_space(batch_space(env.single_observation_space, 3), 4)
+    assert env.observation_space == want
+    assert env.observation_space is env.observation_space  # built once
+    assert env.action_space == batch_space(batch_space(env.single_action_space, 3), 4)
+    env.action_space = mine = batch_space(env.single_action_space, 12)  # still assignable
+    assert env.action_space is mine
