@@ -184,6 +184,78 @@ def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
     return out
 
 
+def compare_child(n_agents: int, n_obstacles: int, n_envs: int, threads: int) -> None:
+    """What issue 12's fused step and one-cast LIDAR bought, timed interleaved in one process.
+
+    Two environments from the same seed, one with the fused world step and one with the plain,
+    take the same random actions in alternation (their states stay bit-equal); each step is
+    timed in thread CPU time, best of several rounds. The LIDAR is timed the same way at the
+    state reached: one cast over robots and obstacles against two casts and their minimum.
+    """
+    import torch
+
+    from flocking import FlockingConfig, FlockingEnv
+    from flocking.sensors import _cast, _lidar
+
+    torch.set_num_threads(threads)
+    cfg = FlockingConfig(n_agents=n_agents, n_obstacles=n_obstacles)
+    envs = {}
+    for fused in (True, False):
+        envs[fused] = FlockingEnv(cfg, n_envs=n_envs, reward="simple", seed=0)
+        envs[fused].world.fused = fused
+        envs[fused].reset()
+    g = torch.Generator().manual_seed(0)
+    steps = max(4, min(40, 40_000 // n_envs))
+    best = {True: float("inf"), False: float("inf")}
+    for _ in range(3):
+        acts = [torch.rand(n_envs, n_agents, 2, generator=g) * 6 - 3 for _ in range(steps)]
+        spent = {True: 0.0, False: 0.0}
+        for a in acts:
+            for fused, env in envs.items():
+                t0 = time.thread_time()
+                env.step(a)
+                spent[fused] += time.thread_time() - t0
+        best = {f: min(best[f], spent[f] / steps) for f in best}
+    w = envs[True].world
+    dirs = envs[True]._ray_directions
+    r, R, rng = cfg.agent_radius, cfg.obstacle_radius, cfg.lidar_range
+
+    def one():
+        _lidar(w.positions, w.obstacles, R, dirs, rng, r, r)
+
+    def two():
+        obstacles = _cast(w.positions, w.obstacles, R, dirs, rng, r, False)
+        torch.minimum(obstacles, _cast(w.positions, w.positions, r, dirs, rng, r, True))
+
+    lidar = {}
+    reps = max(3, min(50, 20_000 // n_envs))
+    for name, fn in (("one", one), ("two", two)) * 2:
+        fn()
+        t0 = time.thread_time()
+        for _ in range(reps):
+            fn()
+        lidar[name] = min(lidar.get(name, float("inf")), (time.thread_time() - t0) / reps)
+    print(
+        json.dumps(
+            {
+                "fused_ms": 1e3 * best[True],
+                "plain_ms": 1e3 * best[False],
+                "lidar_one_ms": 1e3 * lidar["one"],
+                "lidar_two_ms": 1e3 * lidar["two"],
+            }
+        )
+    )
+
+
+def run_compare(n_agents: int, n_obstacles: int, n_envs: int, threads: int) -> dict:
+    cmd = [sys.executable, __file__, "--compare", str(n_agents), str(n_obstacles), str(n_envs)]
+    cmd += ["--threads", str(threads)]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    if res.returncode != 0:
+        raise RuntimeError(f"compare {n_agents}/{n_obstacles}/{n_envs}:\n{res.stderr[-2000:]}")
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def run_point(
     impl: str,
     n_agents: int,
@@ -240,7 +312,9 @@ def issue_12_rows(pts: dict, plain: dict, gibbs: dict | None) -> list[dict]:
             "reference_rate": ref["rate"],
         }
         if (n, o, e) in plain:
-            row["fused_over_plain"] = round(ours["rate"] / plain[n, o, e]["rate"], 2)
+            c = plain[n, o, e]
+            row["fused_step_speedup"] = round(c["plain_ms"] / c["fused_ms"], 2)
+            row["one_cast_lidar_speedup"] = round(c["lidar_two_ms"] / c["lidar_one_ms"], 2)
         rows.append(row)
     if gibbs is not None:
         s, g = gibbs["simple"], gibbs["gibbs"]
@@ -293,10 +367,15 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="1 and 64 envs, short budget")
     ap.add_argument("--child", nargs=4, metavar=("IMPL", "N", "O", "E"))
     ap.add_argument("--parts", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--compare", nargs=3, metavar=("N", "O", "E"), help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
         impl, n, o, e = args.child
         child(impl, int(n), int(o), int(e), args.threads, args.budget, args.parts)
+        return
+    if args.compare:
+        n, o, e = args.compare
+        compare_child(int(n), int(o), int(e), args.threads)
         return
     try:
         import vmas  # noqa: F401
@@ -323,7 +402,9 @@ def main() -> None:
     for n_agents, n_obstacles in SIZES:
         for n_envs in envs:
             key = (n_agents, n_obstacles, n_envs)
-            run = (n_agents, n_obstacles, n_envs, args.threads, budget, repeat)
+            # issue 12's points: best of --repeat; the rest of issue 5's grid once
+            reps = repeat if key in profiled else 1
+            run = (n_agents, n_obstacles, n_envs, args.threads, budget, reps)
             ours = run_point("ours", *run, parts=key in profiled)
             line = (
                 f"{n_agents:>5}/{n_obstacles:<5} {n_envs:>5} | {ours['rate']:>18,.0f} "
@@ -339,25 +420,30 @@ def main() -> None:
             pts[key] = (ours, ref)
             print(line, flush=True)
 
-    print("\nWhat the fused world step bought (issue 12): the same env, World.fused True / False")
+    print(
+        "\nWhat issue 12's changes bought, timed interleaved in one process (ms of thread CPU):"
+        "\n  env step with World.fused True / False; LIDAR as one cast / two casts and a minimum"
+    )
     plain: dict = {}
-    for key in sorted(k for k in pts if k[2] > 1):
-        n_agents, n_obstacles, n_envs = key
-        plain[key] = run_point(
-            "ours-plain", n_agents, n_obstacles, n_envs, args.threads, budget, repeat
-        )
-        fused = pts[key][0]["rate"]
+    for key in sorted(k for k in pts if k[2] > 1 and k in profiled | {(10, 10, 64), (30, 50, 64)}):
+        c = plain[key] = run_compare(*key, args.threads)
         print(
-            f"  {n_agents:>3}/{n_obstacles:<3} {n_envs:>5} envs: fused {fused:>12,.0f}  plain "
-            f"{plain[key]['rate']:>12,.0f} agent-steps/s  -> {fused / plain[key]['rate']:.2f}x",
+            f"  {key[0]:>3}/{key[1]:<3} {key[2]:>5} envs: step {c['fused_ms']:8.2f} vs "
+            f"{c['plain_ms']:8.2f} -> {c['plain_ms'] / c['fused_ms']:.2f}x   LIDAR "
+            f"{c['lidar_one_ms']:7.2f} vs {c['lidar_two_ms']:7.2f} -> "
+            f"{c['lidar_two_ms'] / c['lidar_one_ms']:.2f}x",
             flush=True,
         )
 
     n_gibbs = 256 if args.quick else GIBBS_ENVS
     print(f"\nSimple vs Gibbs scheme, {n_gibbs} envs x 10 robots / 10 obstacles (issue 12)")
-    gibbs = {"n_envs": n_gibbs}
-    for impl, label in (("ours", "simple"), ("gibbs", "gibbs")):
-        gibbs[label] = run_point(impl, 10, 10, n_gibbs, args.threads, budget, repeat, parts=True)
+    gibbs: dict = {"n_envs": n_gibbs}
+    for _ in range(repeat):  # alternating, so both see the same machine; best of each
+        for impl, label in (("ours", "simple"), ("gibbs", "gibbs")):
+            got = run_point(impl, 10, 10, n_gibbs, args.threads, budget, 1, parts=True)
+            if label not in gibbs or got["rate"] > gibbs[label]["rate"]:
+                gibbs[label] = got
+    for label in ("simple", "gibbs"):
         g = gibbs[label]
         print(
             f"  {label:<6} {g['ms_per_step']:8.1f} ms/step  peak RSS {g['peak_rss_mib']:6.0f} MiB "
