@@ -229,3 +229,23 @@ def test_impossible_evidence_that_bp_cannot_see_is_refused_up_front():
     )
     with pytest.raises(ValueError, match="^" + re.escape(message) + "$"):
         belief_propagation(factors, evidence={"A": 1})
+
+
+def test_the_sequential_residual_counts_each_factors_actual_change():
+    # Two factors of one signature, phi(Y, W) then phi(Y, Z): the first sends Y to state 1, which
+    # makes the second's message to Z nearly uniform; computed before that update it would be
+    # sharply peaked (a change of about 0.9). The residual is of the updates made.
+    m = 1e6
+    a = Factor(["Y", "W"], [2, 10], np.vstack([np.full(10, 1e-9), np.ones(10)]))
+    b = Factor(["Y", "Z"], [2, 10], np.vstack([[m] + [1.0] * 9, np.ones(10)]))
+    bp = belief_propagation([a, b], schedule="sequential", max_iters=1, tol=0.0)
+    _, residual = oracle_bp([a, b], 1, "sequential")
+    assert residual < 0.51
+    assert bp.max_residual == pytest.approx(residual, rel=1e-9)
+
+
+def test_a_three_state_marginal_with_a_zero_allows_zeros():
+    f = Factor(["A", "B"], [3, 2], [[0.0, 0.0], [1.0, 2.0], [3.0, 1.0]], allow_zero=True)
+    marginal = belief_propagation([f]).marginal("A")
+    np.testing.assert_allclose(marginal.values, [0.0, 3 / 7, 4 / 7])
+    assert marginal.allow_zero is True
