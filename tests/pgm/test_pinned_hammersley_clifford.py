@@ -70,3 +70,25 @@ def test_bad_input_messages():
         "the Hammersley-Clifford theorem (Theorem 2.2) needs P(x) > 0 everywhere",
     ):
         hammersley_clifford(zero, CHAIN)
+
+
+def test_with_a_tolerance_one_or_two_properties_can_fail_and_the_message_says_which():
+    # the three properties are equivalent for a positive P, but their largest violations differ,
+    # so an atol between them lets some pass: the message names only those that fail
+    chain = [("A", "B"), ("B", "C"), ("C", "D"), ("D", "E")]
+    p = Factor(list("ABCDE"), [2] * 5, np.random.default_rng(1).uniform(0.5, 2, 32))
+    with raises(
+        ValueError,
+        "the distribution is not Markov with respect to the graph, so Theorem 2.2 does not apply: "
+        "global property fails; global Markov property fails: ('A', 'B') ⟂ ('D', 'E') | ('C',) is "
+        "violated by 0.00882 at {'A': 1, 'B': 0, 'D': 0, 'E': 1, 'C': 1}",
+    ):
+        hammersley_clifford(p, UndirectedGraph(list("ABCDE"), chain), atol=0.008)
+    p = Factor(list("ABCD"), [2] * 4, np.random.default_rng(0).uniform(0.5, 2, 16))
+    with raises(
+        ValueError,
+        "the distribution is not Markov with respect to the graph, so Theorem 2.2 does not apply: "
+        "local and global properties fail; local Markov property fails: ('D',) ⟂ ('A', 'B') | "
+        "('C',) is violated by 0.0144 at {'D': 0, 'A': 1, 'B': 1, 'C': 0}",
+    ):
+        hammersley_clifford(p, UndirectedGraph(list("ABCD"), chain[:3]), atol=0.01)
