@@ -234,6 +234,7 @@ class World:
         # True: the fused step on packed tensors (`_run_packed`); False: the plain one it replaces
         # (`_run_substeps` + `_move_target`), kept as the reference it is tested equal to.
         self.fused = True
+        self._packed_constants: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
 
     # ------------------------------------------------------------------ spawning
     def _uniform(self, shape: tuple[int, ...], box_x, box_y, radius: float) -> Tensor:
@@ -352,6 +353,13 @@ class World:
                 oy = torch.cat((self.obstacles[..., 1].reshape(-1), far))
                 obstacles = (_take(ox, packed), _take(oy, packed))
         return _Plan(rows, robots, obstacles)
+
+    def _all_pairs(self) -> _Plan:
+        """The plan that examines every robot pair and every robot-obstacle pair."""
+        E, N, O = self.n_envs, self.config.n_agents, self.config.n_obstacles
+        everything = torch.ones(E, N, N, dtype=torch.bool, device=self.device) & ~self._eye
+        obstacles = torch.ones(E, N, O, dtype=torch.bool, device=self.device) if O else None
+        return self._plan(everything, obstacles)
 
     @staticmethod
     def _pack(within: Tensor, offset: Tensor, sentinel: int) -> Tensor:
@@ -563,15 +571,9 @@ class World:
         )
         r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
         slack = 0.05
-        everything = torch.ones(E, N, N, dtype=torch.bool, device=self.device) & ~self._eye
-        all_obstacles = (
-            torch.ones(E, N, cfg.n_obstacles, dtype=torch.bool, device=self.device)
-            if cfg.n_obstacles
-            else None
-        )
         walls = True
         if self.exhaustive:
-            plan, budget = self._plan(everything, all_obstacles), None
+            plan, budget = self._all_pairs(), None
         else:
             speed = torch.sqrt(start.vx * start.vx + start.vy * start.vy) + cfg.dt * torch.sqrt(
                 ax * ax + ay * ay
@@ -589,8 +591,7 @@ class World:
             state = self._pack_state(a)
             out, p, v = self._run_packed(state, plan, budget, walls)
             if not out.within_budget:
-                plan = self._plan(everything, all_obstacles)
-                out, p, v = self._run_packed(state, plan, None, True)
+                out, p, v = self._run_packed(state, self._all_pairs(), None, True)
             M = E * N
             self.positions = p[:, :M].T.contiguous().view(E, N, 2)
             self.velocities = v[:, :M].T.contiguous().view(E, N, 2)
@@ -599,8 +600,7 @@ class World:
             return Contacts(out.flags(out.robot_hits, E, N), out.flags(out.obstacle_hits, E, N))
         out = self._run_substeps(start, (ax, ay), plan, budget, walls)
         if not out.within_budget:
-            plan = self._plan(everything, all_obstacles)
-            out = self._run_substeps(start, (ax, ay), plan, None, True)
+            out = self._run_substeps(start, (ax, ay), self._all_pairs(), None, True)
         b = out.bodies
         self.positions = torch.stack((b.px, b.py), dim=-1).view(E, N, 2)
         self.velocities = torch.stack((b.vx, b.vy), dim=-1).view(E, N, 2)
@@ -639,22 +639,26 @@ class World:
         cfg = self.config
         E, N = self.n_envs, cfg.n_agents
         M, h, keep = E * N, cfg.substep_dt, 1.0 - cfg.drag
-        kw = _kw(self)
-        far = torch.full((2, 1), _FAR, **kw)
-        zero = torch.zeros(2, 1, **kw)
+        if self._packed_constants is None:  # the same every step: made once
+            kw = _kw(self)
+            L = cfg.arena_half_size
+            acc = torch.tensor(cfg.target_acceleration, dtype=torch.float64) * h  # as a float
+            self._packed_constants = (
+                torch.full((2, 1), _FAR, **kw),
+                torch.zeros(2, 1, **kw),
+                acc.to(self.dtype).view(2, 1).expand(2, E).to(self.device),
+                torch.cat(
+                    (
+                        torch.full((M,), L - cfg.agent_radius, **kw),
+                        torch.full((1,), 2 * _FAR, **kw),
+                        torch.full((E,), L, **kw),
+                    )
+                ),
+            )
+        far, zero, dv_target, lim = self._packed_constants
         p = torch.cat((self.positions.reshape(M, 2).T, far, self.target_pos.T), 1)
         v = keep * torch.cat((self.velocities.reshape(M, 2).T, zero, self.target_vel.T), 1)
-        acc = torch.tensor(cfg.target_acceleration, dtype=torch.float64) * h  # as a float
-        dv_target = acc.to(self.dtype).view(2, 1).expand(2, E).to(self.device)
         dv = torch.cat((a.reshape(M, 2).T * h, zero, dv_target), 1)
-        L = cfg.arena_half_size
-        lim = torch.cat(
-            (
-                torch.full((M,), L - cfg.agent_radius, **kw),
-                torch.full((1,), 2 * _FAR, **kw),
-                torch.full((E,), L, **kw),
-            )
-        )
         return p, v, dv, lim
 
     def _speed_cap_packed(self, v: Tensor) -> Tensor:
