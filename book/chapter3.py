@@ -13,6 +13,7 @@ adds both learning curves to the recording (``/training/...``, static plots with
 # %%
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -154,6 +155,207 @@ def log_grid(
             ),
             static=True,
         )
+
+
+# %% [markdown]
+# ## The reviewer's errata: returns, the Gaussian policy, eta, the baseline's update, Algorithm 3
+
+
+# %%
+def diamond_episode(mdp: rl.TabularMDP, policy: np.ndarray, seed: int = 0) -> np.ndarray:
+    """The rewards r_1 .. r_T of the first seeded episode (Gymnasium environment) that ends on
+    the diamond, following ``policy``: ``rewards[t]`` = r_{t+1}."""
+    rng = np.random.default_rng(seed)
+    env = TreasureHuntEnv()
+    for i in range(100):
+        s, _ = env.reset(seed=seed + i)
+        rewards, done, term = [], False, False
+        while not done:
+            s, r, term, trunc, _ = env.step(int(rng.choice(mdp.n_actions, p=policy[s])))
+            rewards.append(r)
+            done = term or trunc
+        if term:
+            return np.array(rewards)
+    raise RuntimeError("no episode reached the diamond in 100 tries")
+
+
+def returns_section(book: Checks, mdp: rl.TabularMDP, policy: np.ndarray) -> np.ndarray:
+    """Definition 3.5's convention and REINFORCE's 'r_T = 0' against an episode's last reward;
+    Algorithm 1's g_t against rl's discounted_returns. Returns the episode's rewards."""
+    from rl.reinforce_algorithms import discounted_returns
+
+    book.section("Definition 3.5 and Algorithm 1: the returns of a treasure-hunt episode")
+    rewards = diamond_episode(mdp, policy)
+    book.show("rewards r_1 .. r_T of an episode to the diamond (pi*)", rewards.tolist())
+    book.compare(
+        "r_T, the step onto the diamond ('R_{T+k} = 0 for k >= 0'; REINFORCE: 'r_T = 0')",
+        float(rewards[-1]),
+        0.0,
+        note="the convention's k >= 0 zeroes R_T, the episode's last real reward; it should be "
+        "k >= 1. The step onto the diamond earns |(2,1) - (2,2)|_1 - 0 = 1 (rl's TreasureHuntEnv), "
+        "so REINFORCE's 'we must have r_T = 0' does not hold either",
+    )
+    T, gamma = len(rewards), mdp.gamma
+    r = dict(enumerate(rewards, start=1))  # r_k, k = 1..T
+    alg1 = [sum(gamma ** (k - t - 1) * r[k] for k in range(t + 1, T + 1)) for t in range(T)]
+    book.compare(
+        "Algorithm 1's g_t = sum_{k=t+1}^T gamma^(k-t-1) r_k = rl's discounted_returns",
+        bool(np.allclose(alg1, discounted_returns(rewards, gamma))),
+        True,
+    )
+    return rewards
+
+
+def gaussian_policy_section(book: Checks) -> None:
+    """Section 3.2.1's Gaussian policy against rl.policies.GaussianPolicy (d = 2, 2d outputs)."""
+    from rl.policies import GaussianPolicy
+
+    book.section("Section 3.2.1: the Gaussian policy (rl.policies.GaussianPolicy, d = 2)")
+    gen = torch.Generator().manual_seed(0)
+    d = 2
+    pi = GaussianPolicy(3, d, hidden=())
+    with torch.no_grad():
+        for w in pi.h.parameters():
+            w.copy_(torch.randn(w.shape, generator=gen))
+    obs = torch.tensor([0.5, -1.0, 2.0])
+    a, log_pi = pi.act(obs, generator=gen)
+    log_pi, h = log_pi.detach(), pi.h(obs).detach()
+
+    def f(x: torch.Tensor) -> torch.Tensor:  # the positive map: softplus, floored at min_std
+        return torch.nn.functional.softplus(x) + pi.min_std
+
+    def log_normal(x, mu, sigma):
+        return -0.5 * ((x - mu) / sigma) ** 2 - torch.log(sigma) - 0.5 * math.log(2 * math.pi)
+
+    product = float(sum(log_normal(a[i], h[i], f(h[d + i])) for i in range(d)))
+    book.compare(
+        "log pi(a|s) = sum_{i=1}^d log N(a_i; h_i, f(h_{d+i})^2) (rl's act)",
+        float(log_pi),
+        product,
+        rtol=1e-5,
+    )
+    half = d // 2  # as printed: the first d/2 outputs are means, the density a d-th power
+    printed = float(d * log_normal(a[0], h[0], f(h[half])))
+    book.compare(
+        "log pi(a|s) as printed: means h_1..h_{d/2}, N(a_i; h_i, f(h_{d/2+i})^2)^d",
+        round(float(log_pi), 4),
+        round(printed, 4),
+        note="h has 2d outputs (Section 5.1.2: four for d = 2): the means are the first d, the "
+        "deviations f(h_{d+1}) .. f(h_{2d}), and the density is the product over i = 1..d; the "
+        "printed d-th power of one factor ignores a_2 .. a_d",
+    )
+
+
+def visits_monte_carlo(
+    mdp: rl.TabularMDP, policy: np.ndarray, n: int, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Mean steps per episode at each state, by simulating n episodes at once (no time limit):
+    as run, and with each step also ending the episode with probability 1 - gamma."""
+    rng = np.random.default_rng(seed)
+    s = rng.choice(mdp.n_states, size=n, p=mdp.initial)
+    alive = ~mdp.terminal[s]
+    kept = alive.copy()
+    visits, kept_visits = np.zeros(mdp.n_states), np.zeros(mdp.n_states)
+    while alive.any():
+        np.add.at(visits, s[alive], 1.0)
+        np.add.at(kept_visits, s[kept], 1.0)
+        cum = np.cumsum(policy[s], axis=1)
+        a = (rng.random(n)[:, None] > cum).sum(1).clip(max=mdp.n_actions - 1)
+        cum = np.cumsum(mdp.transitions[s, a], axis=1)
+        s = (rng.random(n)[:, None] > cum).sum(1).clip(max=mdp.n_states - 1)
+        alive &= ~mdp.terminal[s]
+        kept &= alive & (rng.random(n) < mdp.gamma)
+    return visits / n, kept_visits / n
+
+
+def eta_section(book: Checks, n: int = 20_000) -> None:
+    """Definition 3.10's 'average number of steps at s' for gamma < 1, by Monte Carlo."""
+    gamma = 0.9
+    mdp = rl.treasure_hunt(horizon=None, gamma=gamma)
+    pi = rl.uniform_policy(mdp)
+    eta, _ = rl.on_policy_distribution(mdp, pi)
+    visits, kept = visits_monte_carlo(mdp, pi, n, seed=3)
+    s11 = mdp.state_index((1, 1))
+    book.compare(
+        f"Def. 3.10, gamma = {gamma}: mean steps at (1,1) per episode = eta((1,1)) (3.3)",
+        round(float(visits[s11]), 2),
+        round(float(eta[s11]), 2),
+        rtol=0.05,
+        note=f"{n} episodes of the uniform policy spend {visits[s11]:.2f} steps at (1,1); "
+        "for gamma < 1, (3.3) counts discounted visits sum_t gamma^t P(S_t = s): the mean number "
+        "of steps only for gamma = 1, or if every step also ends the episode with probability "
+        "1 - gamma (the report's reading, next row)",
+    )
+    book.compare(
+        "  the same, each step also ending the episode with probability 1 - gamma",
+        round(float(kept[s11]), 2),
+        round(float(eta[s11]), 2),
+        rtol=0.05,
+    )
+
+
+def baseline_update_section(book: Checks) -> None:
+    """Section 3.2.3's printed value update and Algorithm 2's, one step on a tabular V."""
+    from rl.policies import ValueFunction, one_hot
+
+    book.section("Section 3.2.3: REINFORCE's updates")
+    g, alpha = 1.0, 0.1
+
+    def error_after(sign: float) -> float:
+        V = ValueFunction.tabular(4)  # V(s) = w[s] = 0
+        x = one_hot(0, 4)
+        value = V(x)
+        value.backward()
+        with torch.no_grad():
+            for w in V.parameters():
+                w += sign * alpha * (g - float(value.detach())) * w.grad
+            return abs(g - float(V(x)))
+
+    printed, alg2 = error_after(-1.0), error_after(+1.0)
+    book.compare(
+        "printed w <- w - a_w (g - V) grad V lowers |g - V| (from 1; g = 1, a_w = 0.1)",
+        printed < 1.0,
+        True,
+        note=f"|g - V| goes 1 -> {printed:.2f} (rl.policies.ValueFunction.tabular): with grad L "
+        "= -2 (g - V) grad V, descent on L is w + a_w (g - V) grad V, Algorithm 2's sign "
+        f"(1 -> {alg2:.2f}, next row)",
+    )
+    book.compare("Algorithm 2's w <- w + a_w A grad V lowers |g - V|", alg2 < 1.0, True)
+    mdp = rl.treasure_hunt()
+    logits = np.random.default_rng(1).normal(size=(mdp.n_states, mdp.n_actions))
+    step = logits + 0.1 * rl.exact_policy_gradient(mdp, logits)
+    before = rl.expected_return(mdp, rl.softmax_policy(mdp, logits))
+    after = rl.expected_return(mdp, rl.softmax_policy(mdp, step))
+    book.compare(
+        "'update theta via stochastic gradient descent': theta + a grad J is",
+        "stochastic gradient ascent" if after > before else "stochastic gradient descent",
+        "stochastic gradient descent",
+        note=f"one exact step theta + 0.1 grad J raises J from {before:.3f} to {after:.3f}; "
+        "REINFORCE's theta <- theta + a g grad log pi samples that step: gradient ascent, as "
+        "Section 3.2.2's update rule says",
+    )
+
+
+def algorithm_3_section(book: Checks, rewards: np.ndarray, gamma: float) -> None:
+    """Algorithm 3's g_k with its rewards stored as r_{t,k}, t = 0..T-1."""
+    from rl.reinforce_algorithms import discounted_returns
+
+    book.section("Section 3.2.4: Algorithm 3 (synchronous data collection)")
+    T = len(rewards)
+    stored = dict(enumerate(rewards))  # r_{t,k} for t = 0..T-1: the reward of a_{t,k}
+    printed = sum(gamma ** (l - 1) * stored.get(l, 0.0) for l in range(1, T + 1))  # r_T: absent
+    book.compare(
+        "Algorithm 3's g at t = 0, sum_{l=t+1}^T gamma^(l-t-1) r_{l,k}, r_{t,k} stored t = 0..T-1",
+        float(discounted_returns(rewards, gamma)[0]),
+        float(printed),
+        note=f"on the episode above (rewards {rewards.tolist()}) the sum skips r_{{0,k}}, the "
+        "reward of a_{0,k}, and reads r_{T,k}, which was never stored: off by one. With rewards "
+        "received at t = 0..T-1 it is sum_{l=t}^{T-1} gamma^(l-t) r_{l,k} (rl's discounted_returns)",
+    )
+    book.show(
+        "text slip, Figure 3.4's caption",
+        "'the agent then sequentially decides on rewards for each environment': on actions",
+    )
 
 
 # %% [markdown]
@@ -464,8 +666,10 @@ def main(
         "above it): sum_s' T (R + gamma v(s')) gives -5.7, the printed form gives -9.2",
     )
 
-    book.section("Section 3.2: optimal policy of the treasure hunt (gamma = 1)")
     v_pi_star, pi_pi = rl.policy_iteration(mdp)
+    rewards = returns_section(book, mdp, pi_pi)
+
+    book.section("Section 3.2: optimal policy of the treasure hunt (gamma = 1)")
     v_vi_star, pi_vi = rl.value_iteration(mdp)
     acts = [mdp.actions[a] for a in pi_pi.argmax(axis=1)]
     for s in range(3):
@@ -491,6 +695,8 @@ def main(
         "step, so the rule cannot choose. Policy iteration's improvement is argmax_a q(s,a)",
     )
 
+    gaussian_policy_section(book)
+
     book.section("Section 3.2.2: on-policy distribution and the policy gradient theorem")
     eta, mu = rl.on_policy_distribution(mdp, pi_u)
     book.show("eta (expected visits, Definition 3.10)", np.round(eta, 4).tolist())
@@ -512,6 +718,9 @@ def main(
         True,
     )
     book.show("the constant sum eta at these logits", round(float(eta_l.sum()), 4))
+    eta_section(book)
+    baseline_update_section(book)
+    algorithm_3_section(book, rewards, mdp.gamma)
 
     rrd = Path(rrd_path) if rrd_path is not None else runs_dir() / "chapter3.rrd"
     panels = {

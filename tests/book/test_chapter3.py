@@ -25,10 +25,14 @@ AGREEMENTS = [
     "iterative policy evaluation agrees",
     "chance of staying in the pit under pi",
     "Lemma 3.1: v = sum_a pi q",
+    "Algorithm 1's g_t = sum_{k=t+1}^T gamma^(k-t-1) r_k = rl's discounted_returns",
     "value iteration gives the same policy",
     "value iteration gives the same v*",
+    "log pi(a|s) = sum_{i=1}^d log N(a_i; h_i, f(h_{d+i})^2) (rl's act)",
     "Theorem 3.1 gradient = autograd of lambda^T v",
     "mu-form x sum eta = grad J (the 'proportional to')",
+    "  the same, each step also ending the episode with probability 1 - gamma",
+    "Algorithm 2's w <- w + a_w A grad V lowers |g - V|",
     "treasure_hunt/reinforce: greedy policy after 300 episodes = policy iteration's",
     "treasure_hunt/baseline: greedy policy after 300 episodes = policy iteration's",
 ]
@@ -39,7 +43,13 @@ ERRATA = [
     "v_pi((1, 2)) of the 10-step task",
     "v_pi((2, 1)) of the 10-step task",
     "Lemma 3.2 last line: q((1,1), down)",
+    "r_T, the step onto the diamond ('R_{T+k} = 0 for k >= 0'; REINFORCE: 'r_T = 0')",
     "the report's improvement rule: argmax_a T(s*|(1,1), a), s* = argmax v",
+    "log pi(a|s) as printed: means h_1..h_{d/2}, N(a_i; h_i, f(h_{d/2+i})^2)^d",
+    "Def. 3.10, gamma = 0.9: mean steps at (1,1) per episode = eta((1,1)) (3.3)",
+    "printed w <- w - a_w (g - V) grad V lowers |g - V| (from 1; g = 1, a_w = 0.1)",
+    "'update theta via stochastic gradient descent': theta + a grad J is",
+    "Algorithm 3's g at t = 0, sum_{l=t+1}^T gamma^(l-t-1) r_{l,k}, r_{t,k} stored t = 0..T-1",
 ]
 
 
@@ -56,7 +66,11 @@ def test_chapter3_prints_checks_and_writes_figure_3_3(tmp_path, capsys):
     # Every check pinned: one that turns into an ERRATUM (or back) fails here.
     assert book.agreements == AGREEMENTS
     assert book.errata == ERRATA
-    assert book.agree == len(AGREEMENTS) == 25
+    assert book.agree == len(AGREEMENTS) == 29
+    # the new rows' computed values: the last reward 1 (not 0), |g - V| 1 -> 1.10 under the printed
+    # value update, 4.00 steps at (1,1) against eta's discounted 2.73, Algorithm 3's g 2 (not 1)
+    assert "computed 1            report 0" in out and "1 -> 1.10" in out
+    assert "spend 4.00 steps" in out and "computed 2            report 1" in out
     # The Example 3.1 bracket check is computed by rl's reward code: 1, against the line's 3.
     assert "computed 1            report 3" in out
     rows = recording_rows(path)
