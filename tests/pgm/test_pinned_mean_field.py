@@ -227,3 +227,16 @@ def test_generic_on_a_grid_is_the_oracle_in_row_major_order_and_the_default_is_5
         np.testing.assert_allclose(mf.marginal(s).values, q[s], rtol=1e-10)
     for method in ("grid", "generic"):
         assert mean_field(g, tol=0.0, method=method).iterations == 500
+
+
+def test_a_marginal_allows_zeros_when_it_has_one_even_if_no_state_is_certain():
+    # C is updated first (first seen), and q_C(2) becomes 0
+    never_c2 = Factor(["C", "A"], [3, 2], [[1.0, 3.0], [2.0, 1.0], [0.0, 0.0]], allow_zero=True)
+    q = mean_field([never_c2]).marginal("C")
+    assert q.values[2] == 0.0 and q.values.max() < 1 and q.allow_zero is True
+    unary = np.zeros((1, 2, 3))
+    unary[0, 0] = [0.0, 0.0, 1000.0]  # exp(-1000) is 0 in floating point
+    g = GridMRF(unary, np.zeros((1, 1, 3, 3)), np.zeros((0, 2, 3, 3)))
+    q = mean_field(g).marginal((0, 0))
+    np.testing.assert_array_equal(q.values, [0.5, 0.5, 0.0])
+    assert q.allow_zero is True
