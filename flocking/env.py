@@ -298,23 +298,25 @@ class FlockingEnv:
         # masking pass over the neighbour actions [E, N, K, |A|] (most of a Gibbs step's memory
         # traffic: 100 MB at 8192 envs of 10 robots).
         blank = E * N
-        mask = torch.zeros(E, N, K, dtype=torch.bool, device=self.device)
-        slot = torch.full((E, N, K), blank, dtype=torch.long, device=self.device)
-        index = torch.full((E, N, K), -1, dtype=torch.long, device=self.device)
+        dev = self.device
+        mask = torch.zeros(E, N, 0, dtype=torch.bool, device=dev)
+        slot = index = torch.zeros(E, N, 0, dtype=torch.long, device=dev)
         if k > 0:
             masked = dist.masked_fill(~nbrs, float("inf"))
             vals, idx = torch.topk(masked, k, dim=-1, largest=False, sorted=True)  # nearest first
-            ok = torch.isfinite(vals)
-            offset = (torch.arange(E, device=self.device) * N).view(E, 1, 1)
-            mask[:, :, :k] = ok
-            slot[:, :, :k] = torch.where(ok, idx + offset, blank)
-            index[:, :, :k] = torch.where(ok, idx, -1)
+            mask = torch.isfinite(vals)
+            offset = (torch.arange(E, device=dev) * N).view(E, 1, 1)
+            slot = torch.where(mask, idx + offset, blank)
+            index = torch.where(mask, idx, -1)
+        if k < K:  # fewer robots than slots: the rest are empty
+            pad = (E, N, K - k)
+            mask = torch.cat((mask, torch.zeros(pad, dtype=torch.bool, device=dev)), -1)
+            slot = torch.cat((slot, torch.full(pad, blank, device=dev)), -1)
+            index = torch.cat((index, torch.full(pad, -1, device=dev)), -1)
         own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
         rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
         rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
-        rel.sub_(own.unsqueeze(2)).masked_fill_(
-            ~mask.unsqueeze(-1), 0.0
-        )  # (p_ji, v_ji), 0 if empty
+        rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
         prev = self._prev_dist
         n_a = prev.shape[-1]
         table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
