@@ -1,7 +1,8 @@
 """Chapter 6 — Experiments: the metrics, the classical reference rows and our learned rows of Tables 6.1-6.2.
 
-Run ``python -m book.chapter6``. It checks Definitions 6.1 (success rate) and 6.2 (flocking order)
-on small cases worked by hand, checks the report's reading of its own Table 6.2, runs the two
+Run ``python -m book.chapter6``. It checks Section 6.1's target motion (read literally and with
+VMAS's drag), Definitions 6.1 (success rate) and 6.2 (flocking order) on small cases worked by hand
+(and where 6.2 divides by zero), checks the report's reading of its own Table 6.2, runs the two
 classical controllers (Reynolds; Olfati-Saber with obstacle avoidance) through the same simulator
 on the report's seven (robots, obstacles) configurations, and evaluates our learned methods from the
 checkpoints shipped in ``results/`` (the simple method and PPO-AA with the report's constants and
@@ -18,13 +19,14 @@ tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results
 from __future__ import annotations
 
 import argparse
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 
 from book.common import Checks, cli_args, runs_dir
-from flocking.config import REPORT_CONFIGURATIONS
+from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
 from flocking.evaluation import EVALUATION_SEED, REPORT_TABLES, evaluate_controllers, format_table
 from flocking.metrics import flocking_order, success_rate
 
@@ -55,6 +57,26 @@ def definitions(book: Checks) -> None:
     book.compare(
         "Phi_order, at right angles (cos 90° = 0)", float(flocking_order(right_angle, pair)), 0.0
     )
+    # A third robot far from the pair: N_3 is empty. As printed, 1/|N_3| sum over N_3 is 0/0.
+    trio = torch.tensor([[[[1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]]])
+    two = torch.zeros(1, 1, 3, 3, dtype=torch.bool)
+    two[..., 0, 1] = two[..., 1, 0] = True
+    v = trio[0, 0].numpy().astype(np.float64)
+    cos = v @ v.T / np.outer(np.linalg.norm(v, axis=1), np.linalg.norm(v, axis=1))
+    nb = two[0, 0].numpy()
+    with np.errstate(invalid="ignore", divide="ignore"):
+        per_robot = (cos * nb).sum(1) / nb.sum(1)  # 1/|N_i| sum_{j in N_i}, as printed
+    printed = float(per_robot.mean())
+    exclude = float(flocking_order(trio, two))
+    zero = float(flocking_order(trio, two, isolated="zero"))
+    book.compare(
+        "Phi_order (Def. 6.2), one robot with no neighbour: the code vs as printed",
+        round(exclude, 6),
+        printed,
+        note=f"|N_i,t| = 0 makes 1/|N_i,t| sum_(j in N_i,t) 0/0 (printed: {printed}); the "
+        f"definition needs a convention: flocking_order leaves such robots out ({exclude:.4f}, "
+        f"the default) or counts them as 0 (isolated='zero': {zero:.4f})",
+    )
 
 
 # %%
@@ -69,6 +91,56 @@ def table_6_2_reading(book: Checks) -> None:
             success[0],
             round((n - 1) / n, 2),
         )
+
+
+# %% [markdown]
+# ## Section 6.1: the target's motion
+
+
+# %%
+def target_path(config: FlockingConfig, steps: int, drag: float | None = None) -> np.ndarray:
+    """The target's x after each of ``steps`` steps under ``config.target_acceleration``, by
+    flocking.config's integrator (``drag``, by default ``config.drag``, once per step, then
+    ``substeps`` semi-implicit Euler substeps), without the arena's walls: ``[steps]``."""
+    a = config.target_acceleration[0]
+    h, keep = config.dt / config.substeps, 1.0 - (config.drag if drag is None else drag)
+    x, v, out = config.target_start[0], 0.0, np.empty(steps)
+    for t in range(steps):
+        v *= keep
+        for _ in range(config.substeps):
+            v += a * h
+            x += v * h
+        out[t] = x
+    return out
+
+
+def target_section(book: Checks) -> None:
+    """Section 6.1: 'accelerates with acceleration (0.2, 0) at every time step', read literally
+    (no drag) and as flocking.config reads it (VMAS's drag)."""
+    from flocking.world import World
+
+    book.section("Section 6.1: the target 'accelerates with (0.2, 0) at every time step'")
+    cfg = FlockingConfig(n_agents=1, n_obstacles=0)
+    T, edge = cfg.episode_length, cfg.arena_half_size
+    with_drag = target_path(cfg, T)
+    world = World(cfg, n_envs=1, generator=torch.Generator().manual_seed(0))
+    for _ in range(T):
+        world.step(torch.zeros(1, 1, 2))
+    book.compare(
+        f"target x after T = {T} steps with drag: the integrator here = flocking.world's",
+        round(float(with_drag[-1]), 4),
+        round(float(world.target_pos[0, 0]), 4),
+    )
+    literal = target_path(cfg, T, drag=0.0)
+    left = int(np.argmax(literal > edge)) + 1 if (literal > edge).any() else None
+    book.compare(
+        f"read literally (no drag): the target stays in the arena |x| <= {edge} for T = {T} steps",
+        left is None,
+        True,
+        note=f"with no drag it passes x = {edge} after {left} steps (x about 0.5 a (t dt)^2 = 0.001 t^2); "
+        f"flocking.config drives it through VMAS's drag {cfg.drag}, so it settles at "
+        f"{cfg.terminal_speed(0.2):.2f} m/s and reaches x = {with_drag[-1]:.2f} in T steps",
+    )
 
 
 # %% [markdown]
@@ -88,8 +160,6 @@ def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> No
 
 def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds: bool) -> None:
     """Our learned rows, evaluated now from the checkpoints shipped in results/."""
-    from dataclasses import replace
-
     from flocking.tables import METHODS, RESULTS, evaluate_runs
 
     book.section(
@@ -122,7 +192,6 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
 def flock_recording(path: Path, steps: int = 300, seed: int = EVALUATION_SEED) -> Path:
     """Figure 6.2's counterpart: our PPO-AA (tuned, first seed, from results/) with 30 robots
     among 50 obstacles, one evaluation episode, written to ``path``."""
-    from flocking.config import FlockingConfig
     from flocking.evaluate import actor_for_run
     from flocking.render import record_episode
     from flocking.tables import METHODS, RESULTS
@@ -281,6 +350,7 @@ def main(argv: list[str] | None = None) -> Checks:
     parser.add_argument("--all-seeds", action="store_true", help="every shipped training seed")
     args = parser.parse_args(cli_args(argv))
     book = Checks("Chapter 6")
+    target_section(book)
     definitions(book)
     table_6_2_reading(book)
     controllers(book, args.episodes, args.steps, args.seed)

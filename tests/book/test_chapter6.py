@@ -1,15 +1,35 @@
-"""book/chapter6.py: the metric checks agree, and the controllers' table prints every configuration."""
+"""book/chapter6.py: every metric and target check pinned; the controllers' table is printed."""
 
 import pytest
 
 import book.chapter6 as chapter6
 
+AGREEMENTS = [
+    "target x after T = 500 steps with drag: the integrator here = flocking.world's",
+    "Phi_s, 5 robots, one collides (Def. 6.1)",
+    "Phi_order, all headings equal (Def. 6.2)",
+    "Phi_order, two robots head-on",
+    "Phi_order, at right angles (cos 90° = 0)",
+    *(
+        f"({n} robots, {o} obstacles): success rate = (n - 1) / n, one crash"
+        for n, o in [(5, 10), (5, 20), (5, 50), (10, 10), (10, 20), (10, 50), (30, 50)]
+    ),
+]
+ERRATA = [
+    "read literally (no drag): the target stays in the arena |x| <= 7.5 for T = 500 steps",
+    "Phi_order (Def. 6.2), one robot with no neighbour: the code vs as printed",
+]
+
 
 def test_chapter6_checks_and_table(capsys):
     book = chapter6.main(["--episodes", "1", "--steps", "4"])
     text = capsys.readouterr().out
-    assert book.errata == []
-    assert book.agree == 11
+    # Every check pinned: one that turns into an ERRATUM (or back), or is dropped, fails here.
+    assert book.agreements == AGREEMENTS
+    assert book.errata == ERRATA
+    assert book.agree == len(AGREEMENTS) == 12
+    assert "after 87 steps" in text  # the literal reading leaves the arena
+    assert "counts them as 0 (isolated='zero': 0.4714)" in text
     for header in ("flocking order (Table 6.1)", "success rate (Table 6.2)"):
         assert header in text
     for n, o in [(5, 10), (5, 20), (5, 50), (10, 10), (10, 20), (10, 50), (30, 50)]:
