@@ -5,7 +5,6 @@ import pytest
 import book.chapter6 as chapter6
 
 AGREEMENTS = [
-    "target x after T = 500 steps with drag: the integrator here = flocking.world's",
     "Phi_s, 5 robots, one collides (Def. 6.1)",
     "Phi_order, all headings equal (Def. 6.2)",
     "Phi_order, two robots head-on",
@@ -14,10 +13,11 @@ AGREEMENTS = [
         f"({n} robots, {o} obstacles): success rate = (n - 1) / n, one crash"
         for n, o in [(5, 10), (5, 20), (5, 50), (10, 10), (10, 20), (10, 50), (30, 50)]
     ),
+    "target x after T = 500 steps with drag: the integrator here = flocking.world's",
 ]
 ERRATA = [
-    "read literally (no drag): the target stays in the arena |x| <= 7.5 for T = 500 steps",
     "Phi_order (Def. 6.2), one robot with no neighbour: the code vs as printed",
+    "read literally (no drag): the target stays in the arena |x| <= 7.5 for T = 500 steps",
 ]
 
 

@@ -95,13 +95,14 @@ def test_where_column_is_the_section_printed_above_the_row(capsys):
 def test_a_planted_report_value_shows_up_on_the_page(monkeypatch):
     """Nothing is typed in: change one value the report prints and the page has a new row."""
     clean = errata.run_chapter("book.chapter6")
-    assert clean.checks.errata == []
+    before = table_rows(errata.page([clean]))  # the chapter's own errata
+    assert len(before) == len(clean.checks.errata)
     simple = chapter6.REPORT_TABLES["Simple method (report)"]
     order, _ = simple[5, 10]
     monkeypatch.setitem(simple, (5, 10), (order, (0.7, 0.0)))
     planted = errata.run_chapter("book.chapter6")
-    assert len(planted.checks.errata) == 1
-    rows = table_rows(errata.page([planted]))
+    assert len(planted.checks.errata) == len(clean.checks.errata) + 1
+    rows = [row for row in table_rows(errata.page([planted])) if row not in before]
     assert len(rows) == 1
     chapter, where, what, report, right, _, command = rows[0]
     assert (chapter, command) == ("Chapter 6", "`python -m book.chapter6`")
@@ -120,7 +121,7 @@ def test_a_chapter_script_saves_its_rows_and_gather_reads_them(tmp_path, monkeyp
     saved = checks_path("book.chapter6", tmp_path / "runs" / "checks")
     book, command, _ = load_checks(saved)
     assert command == "python -m book.chapter6 --episodes 1 --steps 2"
-    assert book.chapter == "Chapter 6" and book.agree == 11 and book.errata == []
+    assert book.chapter == "Chapter 6" and book.agree == 12 and len(book.errata) == 2
     assert [r.where for r in book.rows][0] == "Definitions 6.1 and 6.2"
 
     found = errata.collect(["book.chapter6"], gather=tmp_path / "runs" / "checks")[0]
@@ -131,12 +132,13 @@ def test_a_chapter_script_saves_its_rows_and_gather_reads_them(tmp_path, monkeyp
     record["rows"][0].update(agrees=False, report="0.5")
     saved.write_text(json.dumps(record), encoding="utf-8")
     page = errata.page(errata.collect(["book.chapter6"], gather=saved.parent))
-    assert [r[2:5] for r in table_rows(page)] == [[book.rows[0].what, "0.5", "0.8"]]
+    shown = [r[2:5] for r in table_rows(page)]
+    assert len(shown) == len(book.errata) + 1 and [book.rows[0].what, "0.5", "0.8"] in shown
     # the saved run's script changed since: it is run again
     record["source_sha256"] = "0" * 64
     saved.write_text(json.dumps(record), encoding="utf-8")
     rerun = errata.collect(["book.chapter6"], gather=saved.parent)[0]
-    assert rerun.source.startswith("run by book.errata") and rerun.checks.errata == []
+    assert rerun.source.startswith("run by book.errata") and rerun.checks.errata == book.errata
 
 
 def test_a_module_run_in_another_way_saves_nothing(tmp_path, monkeypatch):
