@@ -1,7 +1,9 @@
 """Chapter 3 of the report, run: the treasure hunt, Bellman's equation and the policy gradient.
 
-``python -m book.chapter3`` prints every worked example of Sections 3.1-3.2.2 beside the report's
-value (✓ where they agree, ERRATUM where the report is wrong and why), the optimal policy of the
+``python -m book.chapter3`` prints every worked example of Sections 3.1-3.2.4 beside the report's
+value (✓ where they agree, ERRATUM where the report is wrong and why) — with Definition 3.5's and
+REINFORCE's last reward, the Gaussian policy of Section 3.2.1, Definition 3.10's eta for gamma < 1
+by Monte Carlo, the baseline's update and Algorithm 3's returns computed — the optimal policy of the
 treasure hunt from policy and value iteration, and writes ``runs/chapter3.rrd``: the grid's values
 under the uniform policy (Figure 3.3; infinite horizon and the 10-step task) and under the optimal
 policy, with its arrows, and value iteration's sweeps as a plot. Open it with

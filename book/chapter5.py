@@ -2,9 +2,11 @@
 
 Run ``python -m book.chapter5``. Each row prints what the code computes beside what the report
 prints, with ✓ for agreement and ERRATUM where the report is wrong: the simple scheme's constants
-(Section 5.1 and 6.1), Proposition 5.1 and Figure 5.2 (the Morse position-alignment energy),
-Example 5.1 (the velocity-alignment energy) and Proposition 5.2 (the normalised and approximate
-pairwise energies). Figure 5.2 is written as a Rerun recording (``runs/figure_5_2.rrd``).
+(Section 5.1 and 6.1), the neighbourhood N_i (Section 5.2.1), Proposition 5.1 and its proof with
+Figure 5.2 (the Morse position-alignment energy), Example 5.1 (the velocity-alignment energy), the
+obstacle energies psi_o and psi_b (Section 5.2.3), the decentralised reward (Section 5.2.4) and
+Proposition 5.2 and its proof (the normalised and approximate pairwise energies). Figure 5.2 is
+written as a Rerun recording (``runs/figure_5_2.rrd``).
 """
 
 # %%
