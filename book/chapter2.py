@@ -214,6 +214,8 @@ def notes_on_the_text() -> None:
         "The proof of Theorem 2.1 ends 'the global property implies the pairwise, so P is an MRF';",
         "  an MRF is defined by the local property (Def. 2.5). Global implies local too, so it holds.",
         "Theorem 2.1 needs no positivity: Lemma 2.2 holds for factors with zeros (tested).",
+        "Chapter 1 says 'the first chapter of this report' looks at MRFs and Gibbs distributions:",
+        "  that is Chapter 2 (Chapter 1 is the introduction).",
     ):
         print(f"    - {note}")
 
