@@ -170,7 +170,7 @@ def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
         "rewards": lambda: env.reward_scheme(inputs),
         "observation": lambda: env._observe(dist, nbrs),
     }
-    out = {}
+    out: dict = {}
     for name, fn in parts.items():
         fn()
         best = float("inf")
@@ -181,6 +181,17 @@ def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
             best = min(best, (time.thread_time() - t0) / reps)
         out[name] = 1e3 * best
     world()  # leave the world where it was
+    from torch.profiler import profile
+
+    with profile() as prof:  # the operators that take the step's time, top 6 by own CPU time
+        for _ in range(reps):
+            step()
+    ops = sorted(prof.key_averages(), key=lambda k: -k.self_cpu_time_total)[:6]
+    total = sum(k.self_cpu_time_total for k in prof.key_averages())
+    out["ops"] = [
+        (k.key, round(100 * k.self_cpu_time_total / total, 1), k.count / reps) for k in ops
+    ]
+    out["ops_per_step"] = sum(k.count for k in prof.key_averages()) / reps
     return out
 
 
@@ -354,9 +365,14 @@ def print_parts(label: str, point: dict) -> None:
     p = point.get("parts")
     if not p:
         return
-    rest = p["step"] - sum(v for k, v in p.items() if k != "step")
-    cells = "  ".join(f"{k} {v:.2f}" for k, v in p.items() if k != "step")
-    print(f"  {label:<28} step {p['step']:.2f} ms = {cells}  other {rest:.2f}")
+    times = {k: v for k, v in p.items() if k not in ("ops", "ops_per_step")}
+    rest = times["step"] - sum(v for k, v in times.items() if k != "step")
+    cells = "  ".join(f"{k} {v:.2f}" for k, v in times.items() if k != "step")
+    print(f"  {label:<28} step {times['step']:.2f} ms = {cells}  other {rest:.2f}")
+    ops = ", ".join(
+        f"{name.removeprefix('aten::')} {pct:.0f}% ({n:.0f}/step)" for name, pct, n in p["ops"]
+    )
+    print(f"  {'':<28} {p['ops_per_step']:.0f} aten calls/step (nested included); top: {ops}")
 
 
 def main() -> None:
