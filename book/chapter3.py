@@ -286,7 +286,7 @@ def eta_section(book: Checks, n: int = 20_000) -> None:
         note=f"{n} episodes of the uniform policy spend {visits[s11]:.2f} steps at (1,1); "
         "for gamma < 1, (3.3) counts discounted visits sum_t gamma^t P(S_t = s): the mean number "
         "of steps only for gamma = 1, or if every step also ends the episode with probability "
-        "1 - gamma (the report's reading, next row)",
+        f"1 - gamma, the report's reading ({kept[s11]:.2f} steps then)",
     )
     book.compare(
         "  the same, each step also ending the episode with probability 1 - gamma",
@@ -320,7 +320,7 @@ def baseline_update_section(book: Checks) -> None:
         True,
         note=f"|g - V| goes 1 -> {printed:.2f} (rl.policies.ValueFunction.tabular): with grad L "
         "= -2 (g - V) grad V, descent on L is w + a_w (g - V) grad V, Algorithm 2's sign "
-        f"(1 -> {alg2:.2f}, next row)",
+        f"(1 -> {alg2:.2f})",
     )
     book.compare("Algorithm 2's w <- w + a_w A grad V lowers |g - V|", alg2 < 1.0, True)
     mdp = rl.treasure_hunt()
@@ -350,7 +350,8 @@ def algorithm_3_section(book: Checks, rewards: np.ndarray, gamma: float) -> None
         "Algorithm 3's g at t = 0, sum_{l=t+1}^T gamma^(l-t-1) r_{l,k}, r_{t,k} stored t = 0..T-1",
         float(discounted_returns(rewards, gamma)[0]),
         float(printed),
-        note=f"on the episode above (rewards {rewards.tolist()}) the sum skips r_{{0,k}}, the "
+        note=f"on the treasure-hunt episode of Definition 3.5's row (rewards "
+        f"{rewards.tolist()}) the sum skips r_{{0,k}}, the "
         "reward of a_{0,k}, and reads r_{T,k}, which was never stored: off by one. With rewards "
         "received at t = 0..T-1 it is sum_{l=t}^{T-1} gamma^(l-t) r_{l,k} (rl's discounted_returns)",
     )
