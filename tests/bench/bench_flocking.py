@@ -15,6 +15,10 @@ and the ratio, the physics substeps each uses, and memory per environment: the p
 of a fresh process running that point, less the same process's resident set after imports, over
 n_envs (includes allocator slack; meaningful at 1024+ environments).
 
+Rates are agent-steps per second of the stepping thread's CPU time (``time.thread_time``; with
+one torch thread ours and VMAS both compute in the main thread), so that other processes on a
+shared machine count less; the wall-clock rate is kept beside it in the JSON (``wall_rate``).
+
 Issue 12 adds, in the same run: the fused world step against the plain one it replaces
 (``World.fused``), the simple scheme against the Gibbs scheme at 8192 environments (time per step
 and peak resident set), where each step's time goes (world, LIDAR, distances, rewards,
@@ -54,14 +58,15 @@ def _rss_kb() -> int:
         return int(f.read().split()[1]) * (resource.getpagesize() // 1024)
 
 
-def _time_steps(step, budget: float) -> tuple[float, int]:
+def _time_steps(step, budget: float) -> tuple[float, float, int]:
+    """(wall seconds, this thread's CPU seconds, steps) after a warm-up step."""
     step()  # warm-up
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.thread_time()
     n = 0
     while n < MAX_STEPS and (n < 2 or time.perf_counter() - t0 < budget):
         step()
         n += 1
-    return time.perf_counter() - t0, n
+    return time.perf_counter() - t0, time.thread_time() - c0, n
 
 
 def child(
@@ -125,11 +130,15 @@ def child(
         def step():
             env.step([(torch.rand(n_envs, 2, generator=g) * 2 - 1) * r for r in u])
 
-    seconds, n = _time_steps(step, budget)
+    wall, cpu, n = _time_steps(step, budget)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     out = {
-        "rate": n_envs * n_agents * n / seconds,
-        "ms_per_step": 1e3 * seconds / n,
+        # CPU time of the stepping thread: on a shared machine it counts only while this process
+        # runs (one torch thread: ours and VMAS compute in the main thread); wall time beside it
+        "rate": n_envs * n_agents * n / cpu,
+        "wall_rate": n_envs * n_agents * n / wall,
+        "ms_per_step": 1e3 * cpu / n,
+        "wall_ms_per_step": 1e3 * wall / n,
         "steps": n,
         "substeps": substeps,
         "mem_per_env_kib": max(peak - base, 0) / n_envs,
@@ -321,6 +330,9 @@ def issue_12_rows(pts: dict, plain: dict, gibbs: dict | None) -> list[dict]:
             "met": bool(ratio >= aim),
             "ours_rate": ours["rate"],
             "reference_rate": ref["rate"],
+            "ours_wall_rate": ours["wall_rate"],
+            "reference_wall_rate": ref["wall_rate"],
+            "clock": "thread CPU time",
         }
         if (n, o, e) in plain:
             c = plain[n, o, e]
@@ -404,7 +416,7 @@ def main() -> None:
     repeat = 1 if args.quick else args.repeat
     print(
         f"FlockingEnv vs VMAS flocking, CPU, torch threads = {args.threads}, random actions, "
-        f"best of {repeat} run(s) per point"
+        f"best of {repeat} run(s) per point; agent-steps per second of thread CPU time"
     )
     if not have_vmas:
         print("VMAS is not importable (pip install vmas==1.5.2, the 'bench' extra): ours only")
