@@ -182,3 +182,62 @@ def test_messages():
     seen = []
     checkerboard_sweep(g, state.copy(), rng, n_sweeps=3, callback=lambda k, x: seen.append(k))
     assert seen == [0, 1, 2]
+
+
+def test_three_state_grid_keeps_evidence_and_shifts_energies_per_site():
+    import warnings
+
+    from pgm import GridMRF
+
+    # site (0, 0) has energies near 1000, the rest near 0: a shared shift would underflow one
+    # of them to probability 0 everywhere; (1, 2) is observed and must never move
+    unary = np.zeros((2, 3, 3))
+    unary[..., 1] = 0.3
+    unary[0, 0] = [1000.0, 1000.5, 1001.0]
+    g = GridMRF(unary, np.full((2, 2, 3, 3), 0.1), np.full((1, 3, 3, 3), 0.1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        s = gibbs_sampling(g, 300, burn_in=0, seed=4, evidence={(1, 2): 2})
+    col = s.variables.index((1, 2))
+    assert (s.samples[..., col] == 2).all()
+    high = s.samples[..., s.variables.index((0, 0))]
+    assert set(np.unique(high)) == {0, 1, 2}
+
+
+def test_binary_samplers_take_huge_energies_quietly_and_clamped_may_be_any_truthy_array():
+    import warnings
+
+    g = ising_grid(2, 3, coupling=500.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        gibbs_sampling(g, 5, burn_in=2, seed=0)
+        gibbs_sampling(g, 5, burn_in=2, seed=0, method="generic")
+    state = np.zeros((1, 2, 3), dtype=np.int64)
+    state[0, 0, 0] = 1
+    clamped = np.zeros((2, 3), dtype=int)
+    clamped[0, 0] = 1  # an int mask, read as bool
+    weak = ising_grid(2, 3, coupling=-2.0)  # neighbours disagree: (0, 0) would flip to 0 often
+    out = checkerboard_sweep(weak, state, np.random.default_rng(0), 20, clamped=clamped)
+    assert out[0, 0, 0] == 1
+
+
+def test_generic_sampler_details():
+    # a single Factor is a model
+    s = gibbs_sampling(Factor(["A"], [3], [1.0, 2.0, 3.0]), 10, seed=0)
+    assert s.variables == ("A",)
+    # the zero-probability check is per chain: one stuck chain among good ones is found
+    a_is_b_is_c = [
+        Factor(["A", "B"], [2, 2], np.eye(2), allow_zero=True),
+        Factor(["A", "C"], [2, 2], np.eye(2), allow_zero=True),
+    ]
+    with pytest.raises(ValueError, match="no value of 'A' has positive probability"):
+        gibbs_sampling(a_is_b_is_c, 2, n_chains=2, init=np.array([[0, 0, 0], [0, 0, 1]]))
+    # logits are shifted per chain: given B = 0, A's logits are near -1380, given B = 1 near 0;
+    # a shift shared by the chains would underflow the first to A = 0 always
+    table = np.array([[1e-300, 1.0], [2e-300, 2.0], [3e-300, 3.0]])
+    factors = [Factor(["A", "B"], [3, 2], table), Factor(["A", "B"], [3, 2], table)]
+    init = np.zeros((200, 2), dtype=int)
+    init[100:, 1] = 1
+    s = gibbs_sampling(factors, 1, burn_in=0, seed=0, n_chains=200, init=init)
+    a_given_b0 = s.samples[:100, 0, 0]
+    assert set(np.unique(a_given_b0)) == {0, 1, 2}
