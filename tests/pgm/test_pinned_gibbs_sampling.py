@@ -241,3 +241,20 @@ def test_generic_sampler_details():
     s = gibbs_sampling(factors, 1, burn_in=0, seed=0, n_chains=200, init=init)
     a_given_b0 = s.samples[:100, 0, 0]
     assert set(np.unique(a_given_b0)) == {0, 1, 2}
+
+
+def test_samples_are_held_in_the_smallest_integer_dtype_that_fits():
+    for k, dtype in ((2, np.int8), (127, np.int8), (128, np.int16), (32767, np.int16)):
+        s = gibbs_sampling(Factor(["A"], [k], np.ones(k)), 2, burn_in=0, seed=0)
+        assert s.samples.dtype == dtype, k
+    s = gibbs_sampling(Factor(["A"], [32768], np.ones(32768)), 1, burn_in=0, seed=0)
+    assert s.samples.dtype == np.int32
+
+
+def test_method_generic_on_a_grid_is_the_generic_sampler():
+    from pgm import GibbsDistribution
+
+    g = ising_grid(2, 3, coupling=0.4)
+    a = gibbs_sampling(g, 5, burn_in=3, seed=7, method="generic").samples
+    b = gibbs_sampling(GibbsDistribution(list(g.factors)), 5, burn_in=3, seed=7).samples
+    np.testing.assert_array_equal(a, b)
