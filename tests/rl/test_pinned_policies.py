@@ -1,0 +1,83 @@
+"""Values, dtypes and messages of rl.policies that surviving mutants changed (issue 15)."""
+
+import re
+
+import numpy as np
+import pytest
+import torch
+
+from rl.policies import GaussianPolicy, SoftmaxPolicy, ValueFunction, one_hot
+
+
+def exactly(message):
+    return "^" + re.escape(message) + "$"
+
+
+def test_softmax_policy_dtypes_and_messages():
+    assert one_hot(np.array([0, 2]), 3).dtype == torch.float32
+    p = SoftmaxPolicy.tabular(3, 2, logits=[[0, 1], [2, 3], [4, 5]])  # ints are read as floats
+    assert p.table().dtype == np.float64
+    np.testing.assert_array_equal(p.table(), [[0, 1], [2, 3], [4, 5]])
+    assert [n for n, _ in p.named_parameters()] == ["h.0.weight"]  # no bias: a pure table
+    obs = one_hot([0, 1], 3)
+    probs = p.probs(obs)
+    np.testing.assert_allclose(probs.sum(-1).detach(), [1.0, 1.0], rtol=1e-6)
+    mask = torch.tensor([[True, False], [False, True]])
+    np.testing.assert_array_equal(p.distribution(obs, mask).probs.detach(), [[1, 0], [0, 1]])
+    np.testing.assert_array_equal(p.log_prob(obs, torch.tensor([0, 1])).dtype, torch.float32)
+    for call, message in [
+        (lambda: p.set_table(np.zeros((2, 2))), "logits must have shape (3, 2), got (2, 2)"),
+        (lambda: p.set_table([[np.nan, 0]] * 3), "logits contain NaN or infinite entries"),
+        (lambda: p.log_prob(obs[:1], [np.nan]), "action contains NaN or infinite entries"),
+        (lambda: p.log_prob(obs[:1], [0.5]), "actions of a SoftmaxPolicy must be integers"),
+        (
+            lambda: p.log_prob(obs[:1], [1], mask=torch.tensor([[True, False]])),
+            "action outside the mask (probability zero)",
+        ),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            call()
+    # actions given as a list or as a tensor are the same
+    a = p.log_prob(obs, [0, 1])
+    b = p.log_prob(obs, torch.tensor([0, 1]))
+    torch.testing.assert_close(a, b)
+
+
+def test_gaussian_policy_initial_std_checks_and_sampling():
+    for std in ("softplus", "exp"):
+        g = GaussianPolicy(2, 1, hidden=(), std=std)  # init_std 1.0 by default, at obs 0
+        torch.testing.assert_close(g.mean_std(torch.zeros(2))[1], torch.ones(1))
+    GaussianPolicy(2, 1, min_std=0.0)  # min_std = 0 is allowed
+    for kwargs, message in [
+        ({"init_std": 1e-4}, "need init_std > min_std >= 0, got 0.0001, 0.0001"),
+        ({"std": "x"}, "std must be 'softplus' or 'exp', got 'x'"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            GaussianPolicy(2, 1, **kwargs)
+    with pytest.raises(ValueError, match=exactly("obs_dim must be a positive integer, got 0")):
+        GaussianPolicy(0, 1)
+    with pytest.raises(ValueError, match=exactly("action_dim must be a positive integer, got 0")):
+        GaussianPolicy(2, 0)
+    with pytest.raises(
+        ValueError, match=exactly("table() needs the tabular case (hidden=(), bias=False)")
+    ):
+        GaussianPolicy(2, 1, hidden=(), bias=True).table()
+    g = GaussianPolicy(3, 2, hidden=(), bias=False)
+    assert g.table().dtype == np.float64 and g.table().shape == (3, 4)
+    with pytest.raises(ValueError, match=exactly("action contains NaN or infinite entries")):
+        g.log_prob(torch.zeros(1, 3), [[np.nan, 0.0]])
+    # a = mu + sigma * eps with eps from the given generator; log_prob of one observation
+    g = GaussianPolicy(3, 2, hidden=(4,))
+    obs = torch.tensor([0.5, -1.0, 2.0])
+    a, logp = g.act(obs, generator=torch.Generator().manual_seed(3))
+    mu, sigma = g.mean_std(obs)
+    eps = torch.randn(mu.shape, generator=torch.Generator().manual_seed(3))
+    torch.testing.assert_close(a, (mu + sigma * eps).detach())
+    torch.testing.assert_close(logp, g.log_prob(obs, a))
+    assert logp.shape == ()
+    torch.testing.assert_close(g.log_prob(obs, a.numpy()), g.log_prob(obs, a.double()))
+
+
+def test_value_function_has_a_bias_by_default():
+    names = [n for n, _ in ValueFunction(2, hidden=()).named_parameters()]
+    assert names == ["v.0.weight", "v.0.bias"]
