@@ -167,6 +167,9 @@ class FlockingEnv:
         mags = torch.tensor(cfg.gibbs_magnitudes, device=self.device, dtype=torch.float32)
         self._discrete_table = (mags.view(-1, 1, 1) * dirs.unsqueeze(0)).reshape(-1, 2)  # [m·l, 2]
         self._prev_dist = self._initial_dist(n_envs)
+        # _prev_dist's rows with a zero row appended (the observation's gather table), when
+        # step built it that way (one-hot actions); None: the observation appends it itself.
+        self._prev_table: Tensor | None = None
         self._lidar: Tensor | None = None
         self._ready = False
         self._build_spaces()
@@ -283,7 +286,6 @@ class FlockingEnv:
             rel = w.positions - w.target_pos.unsqueeze(1)
             return torch.cat((w.positions, w.velocities, rel, self._lidar), dim=-1)
         E, N, K = self.n_envs, self.config.n_agents, self.max_neighbours
-        k = min(K, N - 1)
         ego = torch.cat(
             (
                 w.positions,
@@ -298,6 +300,31 @@ class FlockingEnv:
         # masking pass over the neighbour actions [E, N, K, |A|] (most of a Gibbs step's memory
         # traffic: 100 MB at 8192 envs of 10 robots).
         blank = E * N
+        mask, slot, index = self._neighbour_slots(dist, nbrs, blank)  # its temporaries freed
+        own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
+        rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
+        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
+        rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
+        prev = self._prev_dist
+        n_a = prev.shape[-1]
+        table = self._prev_table  # A_j with the zero row appended, when step made it so
+        if table is None:
+            table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
+        acts = table.index_select(0, slot.view(-1)).view(E, N, K, n_a)
+        return {
+            "ego": ego,
+            "neighbours": rel,
+            "neighbour_mask": mask,
+            "neighbour_index": index,
+            "neighbour_actions": acts,
+            "lidar": self._lidar,
+        }
+
+    def _neighbour_slots(self, dist: Tensor, nbrs: Tensor, blank: int) -> tuple[Tensor, ...]:
+        """``(mask, slot, index)`` [E, N, K] of the K nearest neighbours, nearest first: flat
+        row e·N + j in ``slot`` (``blank`` where empty), j in ``index`` (−1 where empty)."""
+        E, N, K = self.n_envs, self.config.n_agents, self.max_neighbours
+        k = min(K, N - 1)
         dev = self.device
         mask = torch.zeros(E, N, 0, dtype=torch.bool, device=dev)
         slot = index = torch.zeros(E, N, 0, dtype=torch.long, device=dev)
@@ -313,22 +340,7 @@ class FlockingEnv:
             mask = torch.cat((mask, torch.zeros(pad, dtype=torch.bool, device=dev)), -1)
             slot = torch.cat((slot, torch.full(pad, blank, device=dev)), -1)
             index = torch.cat((index, torch.full(pad, -1, device=dev)), -1)
-        own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
-        rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
-        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
-        rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
-        prev = self._prev_dist
-        n_a = prev.shape[-1]
-        table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
-        acts = table.index_select(0, slot.view(-1)).view(E, N, K, n_a)
-        return {
-            "ego": ego,
-            "neighbours": rel,
-            "neighbour_mask": mask,
-            "neighbour_index": index,
-            "neighbour_actions": acts,
-            "lidar": self._lidar,
-        }
+        return mask, slot, index
 
     def _accelerations(self, actions: Tensor) -> Tensor:
         E, N = self.n_envs, self.config.n_agents
@@ -402,6 +414,7 @@ class FlockingEnv:
             env_mask = torch.ones_like(env_mask)
         self.world.reset(env_mask)
         self._steps = torch.where(env_mask, 0, self._steps)
+        self._prev_table = None
         self._prev_dist = torch.where(
             env_mask.view(-1, 1, 1), self._initial_dist(self.n_envs), self._prev_dist
         )
@@ -453,11 +466,14 @@ class FlockingEnv:
             raise RuntimeError("call reset() before step()")
         actions = self._as_actions(actions)
         acc = self._accelerations(actions)
+        next_table = None
         if self.discrete:
-            if action_distributions is None:
-                idx = actions.to(self.device, torch.long).unsqueeze(-1)  # one-hot, in float
-                next_dist = torch.zeros(*idx.shape[:-1], self.n_actions, device=self.device)
-                next_dist.scatter_(-1, idx, 1.0)
+            if action_distributions is None:  # the taken actions' one-hots, in float, built
+                # in the observation's gather table (a zero row below), which keeps them
+                idx = actions.to(self.device, torch.long).reshape(-1, 1)
+                next_table = torch.zeros(idx.shape[0] + 1, self.n_actions, device=self.device)
+                next_table[:-1].scatter_(-1, idx, 1.0)
+                next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
             else:
                 next_dist = self._check_distributions(action_distributions, actions)
         else:
@@ -471,7 +487,7 @@ class FlockingEnv:
         collided = contacts.collided
         inputs = self._reward_inputs(acc, collided, dist, nbrs)
         rewards, terms = self.reward_scheme(inputs)
-        self._prev_dist = next_dist
+        self._prev_dist, self._prev_table = next_dist, next_table
         info: dict[str, Any] = {
             "reward_terms": terms,
             "accelerations": acc,
