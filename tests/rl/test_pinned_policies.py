@@ -81,3 +81,23 @@ def test_gaussian_policy_initial_std_checks_and_sampling():
 def test_value_function_has_a_bias_by_default():
     names = [n for n, _ in ValueFunction(2, hidden=()).named_parameters()]
     assert names == ["v.0.weight", "v.0.bias"]
+
+
+def test_value_function_table_messages_and_one_observation():
+    V = ValueFunction.tabular(3, values=[1, 2, 3])  # ints read as floats
+    torch.testing.assert_close(V(one_hot([0, 2], 3)), torch.tensor([1.0, 3.0]))
+    torch.testing.assert_close(V(one_hot(1, 3)), torch.tensor(2.0))  # unbatched: a scalar
+    assert [n for n, _ in V.named_parameters()] == ["v.0.weight"]
+    for values, message in [
+        ([1.0, 2.0], "values must have shape (3,), got (2,)"),
+        ([1.0, np.inf, 0.0], "values contain NaN or infinite entries"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            ValueFunction.tabular(3, values=values)
+    with pytest.raises(ValueError, match=exactly("obs_dim must be a positive integer, got 0")):
+        ValueFunction(0)
+    p = SoftmaxPolicy.tabular(2, 2)
+    with pytest.raises(
+        ValueError, match=exactly("mask must allow at least one action in every state")
+    ):
+        p.probs(one_hot([0], 2), mask=torch.tensor([[False, False]]))
