@@ -16,7 +16,9 @@ def exactly(message):
 
 @pytest.mark.parametrize("grid", [False, True])
 def test_kept_samples_are_the_states_after_the_right_sweeps(grid):
-    model = ising_grid(2, 3, coupling=0.4) if grid else mutually_assured_destruction()
+    rng = np.random.default_rng(0)  # weak factors: the chain moves every few sweeps
+    weak = [Factor([a, b], [2, 2], rng.uniform(0.5, 2.0, (2, 2))) for a, b in ("AB", "BC", "CA")]
+    model = ising_grid(2, 3, coupling=0.4) if grid else weak
     for burn_in, thin in ((None, 1), (3, 2), (0, 3)):
         seen = []
 
@@ -48,6 +50,7 @@ def test_marginals_of_samples():
     for v, m in s.marginals().items():
         assert m == s.marginal(v) and m.allow_zero is True
     np.testing.assert_array_equal(s.marginal("A").values, [0.0, 1.0])
+    assert s.evidence == {"A": 1}
 
 
 def test_state_name_evidence_and_impossible_evidence():
