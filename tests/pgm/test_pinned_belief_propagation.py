@@ -99,7 +99,12 @@ def loop_with_zeros(seed):
 @pytest.mark.parametrize("schedule", ["parallel", "sequential"])
 @pytest.mark.parametrize("damping", [0.0, 0.3])
 def test_beliefs_after_each_iteration_match_the_oracle(schedule, damping):
-    warnings.simplefilter("error")  # log 0 of the zeros, and no damping, warn nothing
+    with warnings.catch_warnings():  # log 0 of the zeros, and no damping, warn nothing
+        warnings.simplefilter("error")
+        _beliefs_match_the_oracle(schedule, damping)
+
+
+def _beliefs_match_the_oracle(schedule: str, damping: float) -> None:
     for seed in range(2):
         factors = loop_with_zeros(seed)
         for n in (1, 2, 3):
