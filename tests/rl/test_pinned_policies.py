@@ -101,3 +101,58 @@ def test_value_function_table_messages_and_one_observation():
         ValueError, match=exactly("mask must allow at least one action in every state")
     ):
         p.probs(one_hot([0], 2), mask=torch.tensor([[False, False]]))
+
+
+def test_network_construction_inputs_and_masks():
+    from rl.policies import mlp
+
+    assert mlp(2, 3, (4,))[0].bias is not None  # biases by default
+    assert all(m.bias is not None for m in SoftmaxPolicy(2, 2).h if hasattr(m, "bias"))
+    SoftmaxPolicy(2, 2, hidden=(1,))  # a hidden layer of one unit is allowed
+    for call, message in [
+        (lambda: SoftmaxPolicy(2.5, 2), "obs_dim must be a positive integer, got 2.5"),
+        (lambda: SoftmaxPolicy(2, 0), "n_actions must be a positive integer, got 0"),
+        (lambda: mlp(0, 1, ()), "in_dim must be a positive integer, got 0"),
+        (lambda: mlp(2, 0, ()), "out_dim must be a positive integer, got 0"),
+        (
+            lambda: SoftmaxPolicy(3, 2, hidden=(), bias=True).table(),
+            "table() needs the tabular case (hidden=(), bias=False)",
+        ),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            call()
+    p = SoftmaxPolicy.tabular(2, 2, logits=[[0.0, 1.0], [2.0, 0.0]])
+    # observations as a list, a float64 array or tensor, one-hot indices of any integer type
+    want = p.probs(one_hot([0, 1], 2))
+    for obs in ([[1, 0], [0, 1]], np.eye(2), torch.eye(2, dtype=torch.float64)):
+        torch.testing.assert_close(p.probs(obs), want)
+    torch.testing.assert_close(p.probs(one_hot(np.array([0, 1], dtype=np.int32), 2)), want)
+    torch.testing.assert_close(p.probs([1.0, 0.0]), want[0])  # one observation
+    with pytest.raises(ValueError, match=exactly("observation contains NaN or infinite entries")):
+        p.probs([np.nan, 0.0])
+    with pytest.raises(ValueError, match=re.escape("observation must be an array of numbers (")):
+        p.probs("ab")
+    # masks: any integer 0/1 array, checked row by row and for shape
+    obs = one_hot([0, 1], 2)
+    masked = p.probs(obs, mask=np.array([[1, 0], [0, 1]]))
+    torch.testing.assert_close(masked, torch.eye(2))
+    with pytest.raises(ValueError, match="^mask must allow at least one action in every state$"):
+        p.probs(obs, mask=torch.tensor([[True, False], [False, False]]))
+    with pytest.raises(ValueError, match=exactly("mask must have shape (2, 2), got (3,)")):
+        p.probs(obs, mask=torch.ones(3, dtype=torch.bool))
+    # integer actions of any dtype
+    torch.testing.assert_close(
+        p.log_prob(obs, torch.tensor([0, 1], dtype=torch.int32)), p.log_prob(obs, [0, 1])
+    )
+
+
+def test_gaussian_actions_keep_float32_and_batches():
+    g = GaussianPolicy(3, 2, hidden=(4,))
+    obs = torch.randn(5, 3, generator=torch.Generator().manual_seed(0))
+    a, logp = g.act(obs, generator=torch.Generator().manual_seed(1))
+    assert logp.shape == (5,)
+    lp = g.log_prob(obs, a.numpy().astype(np.float64))
+    assert lp.dtype == torch.float32
+    torch.testing.assert_close(lp, logp)
+    grad_action = a.clone().requires_grad_(True)  # a tensor that needs grad is used as it is
+    assert g.log_prob(obs, grad_action).shape == (5,)
