@@ -123,6 +123,8 @@ def _snapshot(module: str, pinned: bool = True) -> Path:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", ".hypothesis")
     for name in (*PACKAGES, "tests"):
         shutil.copytree(ROOT / name, work / name, ignore=ignore)
+    for name in _mutmut_config().get("also_copy", []):  # root files some tests read
+        shutil.copy2(ROOT / name, work / name)
     text = (ROOT / "pyproject.toml").read_text()
     text = re.sub(r"(?ms)^\[tool\.mutmut\]\n.*?(?=^\[|\Z)", "", text)
     settings = dict(_mutmut_config())

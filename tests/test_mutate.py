@@ -72,3 +72,10 @@ def test_every_pinned_test_file_belongs_to_a_campaign_module_and_joins_its_subse
     assert (
         mutate.pinned_tests("pgm/inference/mean_field.py") == "tests/pgm/test_pinned_mean_field.py"
     )
+
+
+def test_root_files_the_tests_read_travel_with_each_snapshot():
+    # tests/rl/test_conventions.py reads README.md: mutmut copies it into mutants/ (also_copy)
+    # and the snapshot must hold it too
+    also = mutate._mutmut_config()["also_copy"]
+    assert "README.md" in also and all((ROOT / name).is_file() for name in also)
