@@ -64,7 +64,12 @@ CARD = {"A": 2, "B": 3, "C": 2, "D": 2}
 
 @pytest.mark.parametrize("damping", [0.0, 0.4])
 def test_sweeps_match_the_oracle_with_evidence_and_a_random_start(damping):
-    warnings.simplefilter("error")  # log 0 of the zero entry warns nothing
+    with warnings.catch_warnings():  # log 0 of the zero entry warns nothing
+        warnings.simplefilter("error")
+        _sweeps_match_the_oracle(damping)
+
+
+def _sweeps_match_the_oracle(damping: float) -> None:
     factors = small_model(0)
     for evidence, seed in (({}, None), ({"C": 1}, None), ({}, 5)):
         free = [v for v in CARD if v not in evidence]
