@@ -69,9 +69,9 @@ TESTS: dict[str, tuple[str, ...]] = {
     "rl/reinforce_algorithms.py": ("tests/rl/test_reinforce.py", "tests/rl/test_conventions.py"),
     "rl/policies.py": ("tests/rl/test_policies.py", "tests/rl/test_reinforce.py"),
     "rl/tabular_policies.py": ("tests/rl/test_rl_policy_gradient.py",),
-    "rl/ppo.py": ("tests/rl/test_ppo.py",),
+    "rl/ppo.py": ("tests/rl/test_ppo.py", "tests/rl/test_ppo_box_pushing.py"),
     # flocking: the world and its contact solver, sensors, energies, rewards, metrics
-    "flocking/world.py": ("tests/flocking/test_world.py",),
+    "flocking/world.py": ("tests/flocking/test_world.py", "tests/flocking/test_fused.py"),
     "flocking/sensors.py": ("tests/flocking/test_sensors.py",),
     "flocking/energies.py": ("tests/flocking/test_energies.py", "tests/flocking/test_rewards.py"),
     "flocking/rewards.py": ("tests/flocking/test_rewards.py",),
