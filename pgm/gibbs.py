@@ -174,11 +174,18 @@ class GibbsDistribution:
             self._check_small("the joint table")
             variables = self.variables
             shape = self.cardinality
-            with np.errstate(over="ignore", under="ignore"):
+            with np.errstate(over="ignore", under="ignore", invalid="ignore"):  # inf * 0: NaN
                 t = np.ones(shape)
                 for f in self._factors:
                     t = t * f._broadcast_to(variables)
-            underflow = not t.all() and not any(f.allow_zero for f in self._factors)
+            # a zero of t where no factor has one is an underflow (of tiny positive entries)
+            underflow = not t.all()
+            if underflow and any(f.allow_zero for f in self._factors):
+                zero = np.zeros(shape, dtype=bool)
+                for f in self._factors:
+                    if f.allow_zero:
+                        zero = zero | (f._broadcast_to(variables) == 0)
+                underflow = bool((~zero & (t == 0)).any())
             if np.isfinite(t).all() and not underflow:
                 self._table = (np.broadcast_to(t, shape).copy(), 0.0)
             else:
@@ -242,7 +249,7 @@ class GibbsDistribution:
         if not total > 0:
             raise zero_probability(f"{type(self).__name__}.joint", {})
         allow_zero = any(f.allow_zero for f in self._factors)
-        return Factor._trusted(self.variables, self.cardinality, t / total, allow_zero)
+        return Factor._trusted(self.variables, self.cardinality, t / total, allow_zero, self._names)
 
     # -- queries ----------------------------------------------------------------------------
     def marginal(self, variables: Variable | Sequence[Variable]) -> Factor:
