@@ -72,6 +72,7 @@ ValueError: actions contain NaN or infinite values
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
@@ -95,6 +96,55 @@ Observation = Tensor | dict[str, Tensor]
 
 ACTION_SETS = ("continuous", "discrete")
 OBSERVATIONS = ("vector", "neighbourhood")
+
+
+class _Buffers:
+    """Output memory for a large observation tensor, reused once nobody but this pool holds it.
+
+    ``neighbour_actions`` [E, N, K, |A|] is 100 MB at 8192 environments of 10 robots. Allocated
+    afresh each step, memory of that size comes straight from the operating system (it is above
+    the C allocator's mmap threshold), and first writes to it page-fault: at that size the faults
+    cost more than the gather that fills it. ``take`` hands back a pooled buffer of the right shape
+    whose storage no tensor, view, numpy array or observation dict outside the pool refers to,
+    else allocates a new one (kept for later steps, at most ``size`` of them). A caller who keeps
+    an observation, or any view of it, therefore keeps its values: the memory is reused only after
+    the last reference outside the pool is gone. ``size = 2`` covers the usual loop, where the
+    previous step's observation is still bound to a variable while the next step runs.
+    """
+
+    def __init__(self, size: int = 2) -> None:
+        self.size = size
+        self._pool: list[Tensor] = []
+        self._alone: tuple[int, int] | None = None
+
+    @staticmethod
+    def _holders(buffer: Tensor) -> tuple[int, int] | None:
+        """(references to the storage's Python object, tensors on the storage), or None where
+        this torch cannot say. A view, a numpy array or a kept storage object raises one of them."""
+        use_count = getattr(torch._C, "_storage_Use_Count", None)  # torch's own (StorageWeakRef)
+        if use_count is None:
+            return None
+        storage = buffer.untyped_storage()
+        return sys.getrefcount(storage), use_count(storage._cdata)
+
+    def _free(self, buffer: Tensor) -> bool:
+        if self._alone is None:  # the counts of a tensor nobody else refers to, measured once
+            self._alone = self._holders(torch.empty(1))
+        return self._alone is not None and self._holders(buffer) == self._alone
+
+    def take(self, shape: tuple[int, ...], like: Tensor) -> Tensor:
+        """A tensor of ``shape`` with ``like``'s dtype and device, free for this step to fill."""
+        for buffer in self._pool:
+            if (
+                buffer.shape == shape
+                and buffer.dtype == like.dtype
+                and buffer.device == like.device
+            ):
+                if self._free(buffer):
+                    return buffer
+        buffer = torch.empty(shape, dtype=like.dtype, device=like.device)
+        self._pool = [b for b in self._pool if b.shape == shape][-(self.size - 1) :] + [buffer]
+        return buffer
 
 
 class FlockingEnv:
@@ -171,6 +221,8 @@ class FlockingEnv:
         # step built it that way (one-hot actions); None: the observation appends it itself.
         self._prev_table: Tensor | None = None
         self._lidar: Tensor | None = None
+        # the neighbour actions' output memory, reused once nobody else holds it (_Buffers)
+        self._actions_buffers = _Buffers()
         self._ready = False
         self._build_spaces()
 
@@ -310,7 +362,8 @@ class FlockingEnv:
         table = self._prev_table  # A_j with the zero row appended, when step made it so
         if table is None:
             table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
-        acts = table.index_select(0, slot.view(-1)).view(E, N, K, n_a)
+        out = self._actions_buffers.take((E * N * K, n_a), table)
+        acts = torch.index_select(table, 0, slot.view(-1), out=out).view(E, N, K, n_a)
         return {
             "ego": ego,
             "neighbours": rel,
