@@ -320,3 +320,15 @@ def test_zero_samples_is_an_empty_array():
     assert samples.shape == (0, 3) and samples.dtype == np.int64
     with raises(ValueError, "number of samples must be a non-negative integer; got 2.0"):
         mutually_assured_destruction().sample(2.0)
+
+
+def test_the_table_builder_refuses_a_large_joint_on_its_own(monkeypatch):
+    # every public caller checks the size first; the builder checks again (a second line of
+    # defence for new callers), in its own words
+    monkeypatch.setattr(pgm.gibbs, "MAX_JOINT_ENTRIES", 7)
+    with raises(
+        ValueError,
+        "the joint table would build a table of 8 entries over 3 variables (limit 7); use "
+        "pgm.variable_elimination or pgm.gibbs_sampling instead",
+    ):
+        mutually_assured_destruction()._scaled_joint()
