@@ -465,13 +465,16 @@ def collect_synchronous(
             masks.append(m)
             lengths += active
             te, tr = np.asarray(te, bool), np.asarray(tr, bool)
+            reset = te | tr  # the environments that ended (and, in SAME_STEP mode, reset) this step
             if max_steps is not None and len(rews) >= max_steps:
                 tr = tr | ~te
             ended = active & (te | tr)
             if ended.any():
-                if mode == AutoresetMode.SAME_STEP:
-                    fo = info["final_obs"]
-                    last = enc.obs(np.stack([fo[k] for k in np.flatnonzero(ended)]))
+                if mode == AutoresetMode.SAME_STEP:  # o[k] is s_T where only max_steps ended k
+                    rows = [
+                        info["final_obs"][k] if reset[k] else o[k] for k in np.flatnonzero(ended)
+                    ]
+                    last = enc.obs(np.stack(rows))
                 else:
                     last = enc.obs(o)[ended]
                 final[torch.as_tensor(ended)] = last
