@@ -819,6 +819,34 @@ def test_products_that_underflow_are_formed_in_logs():
     assert not any(p.safe for p in _cache_of(factors, factors)._plans.values())
 
 
+def test_a_product_whose_every_entry_underflows_is_formed_in_logs():
+    """Four tables on B that disagree: every entry of their product is 1e-400, below the float
+    range, though the product's shape is ordinary: P(B) is proportional to (4, 3)."""
+    fs = [
+        Factor(["B"], [2], [1.0, 1e-200]),
+        Factor(["B"], [2], [1e-200, 1.0]),
+        Factor(["A", "B"], [2, 2], [[1.0, 2.0], [3.0, 1.0]]),
+        Factor(["B"], [2], [1.0, 1e-200]),
+        Factor(["B"], [2], [1e-200, 1.0]),
+    ]
+    for got in (variable_elimination(fs, "A"), _variable_elimination_plain(fs, "A")):
+        assert np.allclose(got.values, [3 / 7, 4 / 7], rtol=1e-12, atol=0)
+    for got in (variable_elimination(fs, "B"), all_marginals(fs)["B"], all_marginals(fs)["A"]):
+        assert np.allclose(
+            got.values, [4 / 7, 3 / 7] if got.variables == ("B",) else [3 / 7, 4 / 7]
+        )
+    assert np.allclose(
+        variable_elimination(fs, ["B", "A"]).values, [[1 / 7, 3 / 7], [2 / 7, 1 / 7]]
+    )
+    log_z = math.log(7.0) + 2 * math.log(1e-200)
+    assert log_partition_function(fs) == pytest.approx(log_z, rel=1e-12)
+    assert log_partition_function(fs, {"A": 1}) == pytest.approx(
+        math.log(4.0) + 2 * math.log(1e-200), rel=1e-12
+    )
+    x = forward_sample(fs, ["A", "B"], 2000, np.random.default_rng(5))
+    assert abs(x[:, 0].mean() - 4 / 7) < 0.05
+
+
 def test_logsumexp_shifts_each_slice_by_its_own_maximum():
     a = np.array([[0.0, math.log(3.0)], [-1000.0, -1000.0], [800.0, 800.0]])
     assert np.allclose(
@@ -1023,3 +1051,42 @@ def test_a_table_exactly_at_the_safe_range_is_safe(side, monkeypatch):
     assert elimination.EliminationCache(factors).own_plan(frozenset(), order).safe is True
     monkeypatch.setattr(elimination, "SAFE_LOG_RANGE", edge * (1 - 1e-12))
     assert elimination.EliminationCache(factors).own_plan(frozenset(), order).safe is False
+
+
+def test_evidence_is_taken_out_of_the_graph_before_the_order_is_chosen(monkeypatch):
+    """A chain A - B - C - D whose ends both touch E: with E in the graph, min-fill would sum B
+    out first (the ends' fill-in with E ties B's, and E's 9 states make them heavier), joining
+    A, B and C; with E observed and taken out, the chain is eaten from its end, two at a time."""
+
+    def t(*shape):
+        return np.random.default_rng(len(shape) + sum(shape)).uniform(0.5, 2.0, shape)
+
+    fs = [
+        Factor(["A", "B"], [2, 2], t(2, 2)),
+        Factor(["B", "C"], [2, 2], t(2, 2)),
+        Factor(["C", "D"], [2, 2], t(2, 2)),
+        Factor(["A", "E"], [2, 9], t(2, 9)),
+        Factor(["D", "E"], [2, 9], t(2, 9)),
+    ]
+    card = {"A": 2, "B": 2, "C": 2, "D": 2, "E": 9}
+    assert elimination_order(fs, list("ABCD"), exclude=["E"]) == ["A", "B", "C", "D"]
+    assert elimination_order(fs, list("ABCD"))[0] == "B"
+    monkeypatch.setattr(elimination, "MAX_TABLE_ENTRIES", 4)  # no step may join three
+    ev = {"E": 3}
+    with pytest.raises(ValueError, match=r"^an elimination step would build a table of 8 entries"):
+        log_partition_function(fs, ev, order=["B", "C", "A", "D"])
+    assert log_partition_function(fs, ev) == pytest.approx(brute_log_z(fs, card, ev), rel=1e-12)
+    want = brute(fs, card, ["D"], ev)
+    assert np.allclose(variable_elimination(fs, "D", ev).values, want, rtol=1e-12)
+    assert np.allclose(_variable_elimination_plain(fs, "D", ev).values, want, rtol=1e-12)
+    P = GibbsDistribution(fs)
+    assert np.allclose(variable_elimination(P, "D", ev).values, want, rtol=1e-12)
+    m = all_marginals(fs, ev)
+    for v in "ABCD":
+        assert np.allclose(m[v].values, brute(fs, card, [v], ev), rtol=1e-12)
+    tj = joint(fs, card)[..., 3]
+    tj = tj / tj.sum()
+    mm = max_marginals(fs, ev)
+    for i, v in enumerate("ABCD"):
+        other = tuple(j for j in range(4) if j != i)
+        assert np.allclose(mm[v].values, tj.max(axis=other), rtol=1e-12)
