@@ -9,6 +9,7 @@ with returns-to-go summed term by term.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import re
 import sys
@@ -22,11 +23,14 @@ from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from rl.envs import TreasureHuntEnv
-from rl.policies import SoftmaxPolicy, ValueFunction
+from rl.policies import GaussianPolicy, SoftmaxPolicy, ValueFunction
 from rl.reinforce_algorithms import (
     History,
+    Settings,
+    batch_returns,
     collect_episode,
     collect_synchronous,
+    discounted_returns,
     reinforce,
     reinforce_batched,
     reinforce_with_baseline,
@@ -267,6 +271,7 @@ def test_reinforce_batched_matches_the_slow_loop(update, discount_weight):
     assert h.algorithm == "reinforce_batched"
     assert h.episode_lengths == [2, 3, 3] and h.episode_truncated == [False, True, True]
     assert h.env_steps == b.env_steps == 9
+    assert h.episode_returns == b.rewards.sum(0).tolist() and h.episode_steps == [9, 9, 9]
 
 
 def test_defaults_of_the_three_algorithms():
@@ -396,6 +401,10 @@ def test_collect_episode_records_masks_and_the_step_limit():
     assert ep.masks is not None and ep.masks.dtype == bool
     np.testing.assert_array_equal(ep.masks, want)
     assert ep.terminated is True and ep.truncated is False
+    # actions are drawn inside the mask (THETA0 favours some masked ones)
+    for seed in range(10):
+        ep = collect_episode(env, pi, torch.Generator().manual_seed(seed), seed=seed)
+        assert ep.masks[np.arange(len(ep)), ep.actions.numpy()].all()
     # a limit of one step: one masked step, counted as truncated
     ep = collect_episode(env, pi, torch.Generator().manual_seed(6), seed=6, max_steps=1)
     assert len(ep) == 1 and ep.masks.shape == (1, 4)
@@ -614,3 +623,392 @@ def test_stopping_at_the_target_and_at_the_step_budget():
     assert len(h.episode_returns) == 2 and h.env_steps == 4 and h.solved_at_step is None
     h = reinforce(Countdown(2), pi, n_episodes=10, max_env_steps=5)
     assert len(h.episode_returns) == 3 and h.env_steps == 6
+
+
+# ---------------------------------------------------------------------------------------------
+# Adam, seeds, recordings
+# ---------------------------------------------------------------------------------------------
+
+
+def test_adam_takes_its_first_step_of_lr_times_the_gradients_sign():
+    """Adam's first step is lr * m / (sqrt(v) + eps) = lr * g / (|g| + eps): lr * sign(g)."""
+    kw, seed = CASES["fixed"]
+    policy, V = SoftmaxPolicy.tabular(4, 4, THETA0), ValueFunction.tabular(4, W0)
+    ep = collect_episode(
+        TreasureHuntEnv(**kw), copy.deepcopy(policy), torch.Generator().manual_seed(seed), seed
+    )
+    reinforce_with_baseline(
+        TreasureHuntEnv(**kw),
+        policy,
+        V,
+        n_episodes=1,
+        lr_policy=0.1,
+        lr_value=0.2,
+        gamma=0.9,
+        seed=seed,
+        update="episode",
+        optimizer="adam",
+    )
+    theta, w, *_ = oracle(
+        episode_data(ep),
+        THETA0,
+        W0,
+        gamma=0.9,
+        lr_p=1.0,
+        lr_v=1.0,
+        update="episode",
+        discount_weight=False,
+        bootstrap=True,
+    )
+    d_theta, d_w = theta - THETA0, w - W0
+    assert (np.abs(d_theta) > 1e-3).sum() >= 2 and (np.abs(d_w) > 1e-3).sum() >= 2
+    np.testing.assert_allclose(policy.table(), THETA0 + 0.1 * np.sign(d_theta), atol=1e-5)
+    np.testing.assert_allclose(value_table(V), W0 + 0.2 * np.sign(d_w), atol=1e-5)
+
+
+class SeedLog(gym.Wrapper):
+    def __init__(self, env):
+        super().__init__(env)
+        self.seeds = []
+
+    def reset(self, *, seed=None, options=None):
+        self.seeds.append(seed)
+        return self.env.reset(seed=seed, options=options)
+
+
+def test_seed_seeds_the_first_reset_and_the_sampler():
+    env = SeedLog(TreasureHuntEnv())
+    h = reinforce(env, SoftmaxPolicy.tabular(4, 4), n_episodes=3, seed=4)
+    assert env.seeds == [4, None, None]
+    env = SeedLog(TreasureHuntEnv())
+    reinforce(env, SoftmaxPolicy.tabular(4, 4), n_episodes=2)
+    assert env.seeds == [0, None]  # seed 0 by default
+    again = reinforce(TreasureHuntEnv(), SoftmaxPolicy.tabular(4, 4), n_episodes=3, seed=4)
+    assert again.episode_returns == h.episode_returns
+    assert again.policy_losses == h.policy_losses
+    # the sampler: with the environment's own randomness fixed, another seed other actions
+    pols = [SoftmaxPolicy.tabular(4, 4) for _ in range(3)]
+    for pol, seed in zip(pols, (0, 0, 1), strict=True):
+        env = TreasureHuntEnv(slip=0.0)
+        reinforce(env, pol, n_episodes=5, seed=seed)
+    np.testing.assert_array_equal(pols[0].table(), pols[1].table())
+    assert not np.array_equal(pols[0].table(), pols[2].table())
+
+
+def test_recordings_go_under_the_log_path_or_the_algorithms_name():
+    runs = {
+        "reinforce": lambda **kw: reinforce(Countdown(2), SoftmaxPolicy(1, 2), **kw),
+        "reinforce_with_baseline": lambda **kw: reinforce_with_baseline(
+            Countdown(2), SoftmaxPolicy(1, 2), ValueFunction(1), **kw
+        ),
+        "reinforce_batched": lambda **kw: reinforce_batched(
+            SyncVectorEnv([lambda: Countdown(2)]), SoftmaxPolicy(1, 2), ValueFunction(1), **kw
+        ),
+    }
+    for name, run in runs.items():
+        rec = FakeRecording()
+        h = (
+            run(n_iterations=4, recording=rec)
+            if name == "reinforce_batched"
+            else run(n_episodes=4, recording=rec)
+        )
+        assert [p for p, _, _ in rec.sent] == [f"{name}/return", f"{name}/mean_return"]
+        assert rec.sent[0][1]["env_steps"] == [2, 4, 6, 8] == h.episode_steps
+    rec = FakeRecording()
+    h = reinforce(
+        TreasureHuntEnv(),
+        SoftmaxPolicy.tabular(4, 4),
+        n_episodes=5,
+        seed=2,
+        recording=rec,
+        log_path="a/b",
+        window=3,
+    )
+    assert [p for p, _, _ in rec.sent] == ["a/b/return", "a/b/mean_return"]
+    assert rec.sent[1][2] == h.running_mean(3).tolist()
+
+
+# ---------------------------------------------------------------------------------------------
+# Returns-to-go of a batch, and their checks
+# ---------------------------------------------------------------------------------------------
+
+
+def test_batch_returns_zero_after_each_end_and_bootstrap_only_truncated_episodes():
+    b = collect_synchronous(_countdowns(), SoftmaxPolicy(1, 2), torch.Generator().manual_seed(0))
+    V = ValueFunction.tabular(1, [2.0])  # V(s) = 2 s: V(s_T) = 8 for the truncated one
+    want = np.zeros((5, 4))
+    want[:3, 0] = want[:3, 1] = slow_returns([1, 2, 3], 0.5)
+    want[:5, 2] = slow_returns([1, 2, 3, 4, 5], 0.5)
+    want[:4, 3] = slow_returns([1, 2, 3, 4], 0.5, 8.0)
+    g = batch_returns(b, 0.5, V)
+    assert g.dtype == np.float64
+    np.testing.assert_allclose(g, want, rtol=1e-12)
+    assert np.all(g[~b.valid] == 0.0)
+    want[:4, 3] = slow_returns([1, 2, 3, 4], 0.5)
+    np.testing.assert_allclose(batch_returns(b, 0.5, V, bootstrap_truncated=False), want)
+    np.testing.assert_allclose(batch_returns(b, 0.5, None), want)
+    # whatever a batch holds after an episode's end is ignored
+    junk = dataclasses.replace(b, rewards=np.where(b.valid, b.rewards, 7.0))
+    np.testing.assert_allclose(batch_returns(junk, 0.5, None), want)
+
+
+def test_discounted_returns_checks_and_dtype():
+    g = discounted_returns(np.array([1, 2, 3], np.int64), 1)
+    assert g.dtype == np.float64 and g.tolist() == [6.0, 5.0, 3.0]
+    assert discounted_returns(np.array([1.0, 2.0], np.float32), 0.5).dtype == np.float64
+    assert discounted_returns([1.0, 2.0], 0.0).tolist() == [1.0, 2.0]
+    assert discounted_returns([], 0.5).shape == (0,)
+    np.testing.assert_allclose(discounted_returns([[1.0, 2.0]], 0.5, [4.0, -2.0]), [[3.0, 1.0]])
+    for args, message in [
+        (([1.0], 1.5), "gamma must lie in [0, 1], got 1.5"),
+        (([1.0], -0.1), "gamma must lie in [0, 1], got -0.1"),
+        (([1.0], True), "gamma must lie in [0, 1], got True"),
+        (([1.0], "0.5"), "gamma must lie in [0, 1], got '0.5'"),
+        ((np.zeros((2, 2, 2)), 0.5), "rewards must have shape [T] or [T, K], got (2, 2, 2)"),
+        ((5.0, 0.5), "rewards must have shape [T] or [T, K], got ()"),
+        (([1.0, np.inf], 0.5), "rewards contain NaN or infinite entries"),
+        (([1.0], 0.5, np.nan), "last_value contains NaN or infinite entries"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            discounted_returns(*args)
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings: every argument checked, converted, and named as the caller spells it
+# ---------------------------------------------------------------------------------------------
+
+
+def test_settings_convert_numpy_scalars_and_keep_the_rest():
+    s = Settings(
+        n_iterations=np.int64(3),
+        lr_policy=np.float32(0.5),
+        gamma=1,
+        lr_value=np.int64(2),
+        seed=np.int64(4),
+        max_env_steps=np.int64(7),
+        max_episode_steps=np.int64(2),
+        window=np.int64(5),
+        progress_every=np.int64(0),
+        target_return=np.int64(-3),
+    )
+    got = {f: getattr(s, f) for f in vars(s)}
+    assert got == {
+        "n_iterations": 3,
+        "lr_policy": 0.5,
+        "gamma": 1.0,
+        "lr_value": 2.0,
+        "update": "per_step",
+        "discount_weight": False,
+        "bootstrap_truncated": False,
+        "optimizer": "sgd",
+        "seed": 4,
+        "max_env_steps": 7,
+        "max_episode_steps": 2,
+        "target_return": -3.0,
+        "window": 5,
+        "progress_every": 0,
+        "recording": None,
+        "log_path": None,
+    }
+    types = {"n_iterations": int, "lr_policy": float, "gamma": float, "lr_value": float}
+    types |= {"seed": int, "max_env_steps": int, "max_episode_steps": int, "window": int}
+    types |= {"progress_every": int, "target_return": float}
+    assert {f: type(got[f]) for f in types} == types
+    s = Settings(n_iterations=1, lr_policy=1.0, gamma=0.0, seed=0, target_return=None)
+    assert (s.lr_value, s.max_env_steps, s.max_episode_steps, s.target_return) == (None,) * 4
+    assert (s.seed, s.gamma, s.window, s.progress_every) == (0, 0.0, 20, 0)
+    s = Settings.of(
+        {
+            "n_episodes": 2,
+            "lr": 0.1,
+            "gamma": 0.5,
+            "update": "episode",
+            "optimizer": "adam",
+            "unrelated": 1,
+            "discount_weight": True,
+            "bootstrap_truncated": True,
+            "log_path": "p",
+        },
+        iterations="n_episodes",
+        lr_policy="lr",
+    )
+    assert (s.n_iterations, s.lr_policy, s.gamma, s.update, s.optimizer) == (
+        2,
+        0.1,
+        0.5,
+        "episode",
+        "adam",
+    )
+    assert s.discount_weight and s.bootstrap_truncated and s.log_path == "p"
+    s = Settings.of({"n_iterations": 2, "lr_policy": 0.3, "gamma": 0.5}, iterations="n_iterations")
+    assert (s.n_iterations, s.lr_policy) == (2, 0.3)
+
+
+def test_every_argument_error_names_the_argument():
+    env, pi = TreasureHuntEnv(), SoftmaxPolicy.tabular(4, 4)
+    V = ValueFunction.tabular(4)
+    envs = SyncVectorEnv([TreasureHuntEnv])
+    cases = [
+        ({"n_episodes": 0}, "n_episodes must be a positive integer, got 0"),
+        ({"lr": 0.0}, "lr must be a positive finite number, got 0.0"),
+        ({"gamma": 1.5}, "gamma must lie in [0, 1], got 1.5"),
+        ({"seed": -1}, "seed must be a non-negative integer, got -1"),
+        ({"seed": 1.5}, "seed must be a non-negative integer, got 1.5"),
+        ({"max_env_steps": 0}, "max_env_steps must be a positive integer or None, got 0"),
+        ({"max_episode_steps": 0}, "max_episode_steps must be a positive integer or None, got 0"),
+        ({"window": 0}, "window must be a positive integer, got 0"),
+        ({"progress_every": -1}, "progress_every must be a non-negative integer, got -1"),
+        ({"update": "x"}, "update must be 'per_step' or 'episode', got 'x'"),
+        ({"optimizer": "rmsprop"}, "optimizer must be 'sgd' or 'adam', got 'rmsprop'"),
+        ({"target_return": math.inf}, "target_return must be a finite number or None, got inf"),
+        ({"target_return": "1"}, "target_return must be a finite number or None, got '1'"),
+    ]
+    for kw, message in cases:
+        with pytest.raises(ValueError, match=exactly(message)):
+            reinforce(env, pi, **kw)
+    for kw, message in [
+        ({"n_episodes": 1.5}, "n_episodes must be a positive integer, got 1.5"),
+        ({"lr_policy": -1.0}, "lr_policy must be a positive finite number, got -1.0"),
+        ({"lr_value": 0}, "lr_value must be a positive finite number, got 0"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            reinforce_with_baseline(env, pi, V, **kw)
+    for kw, message in [
+        ({"n_iterations": 0}, "n_iterations must be a positive integer, got 0"),
+        ({"lr_policy": math.nan}, "lr_policy must be a positive finite number, got nan"),
+        ({"lr_value": -2.0}, "lr_value must be a positive finite number, got -2.0"),
+        ({"gamma": -0.5}, "gamma must lie in [0, 1], got -0.5"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            reinforce_batched(envs, pi, V, **kw)
+    # Settings built directly names its own fields
+    for kw, message in [
+        ({"n_iterations": 0}, "n_iterations must be a positive integer, got 0"),
+        ({"lr_policy": 0}, "lr_policy must be a positive finite number, got 0"),
+        ({"lr_value": 0}, "lr_value must be a positive finite number, got 0"),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            Settings(**({"n_iterations": 1, "lr_policy": 0.1, "gamma": 0.5} | kw))
+    # the value function must see the policy's observations
+    message = "value_fn.obs_dim = 5, observations have 4"
+    with pytest.raises(ValueError, match=exactly(message)):
+        reinforce_with_baseline(env, pi, ValueFunction(5))
+    with pytest.raises(ValueError, match=exactly(message)):
+        reinforce_batched(envs, pi, ValueFunction(5))
+
+
+# ---------------------------------------------------------------------------------------------
+# Encoding observations and actions
+# ---------------------------------------------------------------------------------------------
+
+
+class Spaces(gym.Env):
+    """Returns ``obs`` for every observation and records the actions it was given; ends after
+    ``length`` steps."""
+
+    def __init__(self, observation_space, action_space, obs, length=2, info=None):
+        self.observation_space, self.action_space = observation_space, action_space
+        self.obs, self.length, self.info, self.actions = obs, length, info, []
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self.obs, ({} if self.info is None else self.info)
+
+    def step(self, action):
+        self.actions.append(action)
+        self.t += 1
+        info = {} if self.info is None else self.info
+        return self.obs, 1.0, self.t >= self.length, False, info
+
+
+def test_discrete_spaces_with_a_start_are_shifted():
+    env = Spaces(spaces.Discrete(3, start=5), spaces.Discrete(2, start=-1), 6, length=4)
+    ep = collect_episode(env, SoftmaxPolicy(3, 2), torch.Generator().manual_seed(0))
+    assert ep.obs.dtype == torch.float32
+    np.testing.assert_array_equal(ep.obs, np.tile([0.0, 1.0, 0.0], (4, 1)))
+    assert [type(a) for a in env.actions] == [int] * 4
+    assert env.actions == (ep.actions - 1).tolist()
+    # vector envs: int64 action arrays
+    envs = SyncVectorEnv(
+        [lambda: Spaces(spaces.Discrete(3, start=5), spaces.Discrete(2, start=-1), 7)] * 2
+    )
+    b = collect_synchronous(envs, SoftmaxPolicy(3, 2), torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(b.obs[0], [[0.0, 0.0, 1.0]] * 2)
+    for k, sub in enumerate(envs.envs):
+        assert all(isinstance(a, np.integer) for a in sub.actions)
+        assert sub.actions == (b.actions[:, k] - 1).tolist()
+
+
+def test_box_spaces_are_flattened_and_actions_clipped():
+    obs = np.arange(6, dtype=np.float64).reshape(2, 3)
+    box = spaces.Box(-1.0, 1.0, (2,), np.float32)
+    env = Spaces(spaces.Box(-10, 10, (2, 3)), box, obs, length=20)
+    pi = GaussianPolicy(6, 2, hidden=(), init_std=3.0)
+    ep = collect_episode(env, pi, torch.Generator().manual_seed(0))
+    assert ep.obs.dtype == torch.float32 and ep.obs.shape == (20, 6)
+    np.testing.assert_array_equal(ep.obs[0], np.arange(6))
+    sent = np.array(env.actions)
+    assert sent.dtype == np.float32 and sent.shape == (20, 2)
+    np.testing.assert_array_equal(sent, np.clip(ep.actions.numpy(), -1, 1))
+    assert np.abs(ep.actions.numpy()).max() > 1  # some were clipped, log pi used the samples
+    # batched: [K, 2]
+    envs = SyncVectorEnv([lambda: Spaces(spaces.Box(-10, 10, (2, 3)), box, obs, length=3)] * 2)
+    b = collect_synchronous(envs, pi, torch.Generator().manual_seed(0))
+    assert b.obs.shape == (3, 2, 6) and b.actions.shape == (3, 2, 2)
+    for k, sub in enumerate(envs.envs):
+        sent = np.array(sub.actions)
+        assert sent.dtype == np.float32 and sent.shape == (3, 2)
+        np.testing.assert_array_equal(sent, np.clip(b.actions[:, k].numpy(), -1, 1))
+    # the same seed, the same episode
+    again = collect_episode(env, pi, torch.Generator().manual_seed(0))
+    torch.testing.assert_close(again.actions, ep.actions)
+
+
+def test_space_and_policy_mismatches_are_refused():
+    disc, box = spaces.Discrete(4), spaces.Box(-1.0, 1.0, (1,))
+    gen = torch.Generator()
+    for env, policy, message in [
+        (
+            Spaces(spaces.MultiBinary(2), disc, 0),
+            SoftmaxPolicy(2, 4),
+            "observation space must be Discrete or Box, got MultiBinary(2)",
+        ),
+        (
+            Spaces(disc, disc, 0),
+            SoftmaxPolicy(3, 4),
+            "policy.obs_dim = 3 but observations have 4 components",
+        ),
+        (
+            Spaces(disc, disc, 0),
+            torch.nn.Linear(4, 4),  # no obs_dim
+            "policy.obs_dim = None but observations have 4 components",
+        ),
+        (
+            Spaces(disc, disc, 0),
+            SoftmaxPolicy(4, 3),
+            "a Discrete(4) action space needs a SoftmaxPolicy with n_actions = 4",
+        ),
+        (
+            Spaces(disc, disc, 0),
+            GaussianPolicy(4, 4),
+            "a Discrete(4) action space needs a SoftmaxPolicy with n_actions = 4",
+        ),
+        (
+            Spaces(disc, spaces.Box(-1.0, 1.0, (2, 2)), 0),
+            GaussianPolicy(4, 2),
+            "a Box action space of size 4 needs a GaussianPolicy with action_dim = 4",
+        ),
+        (
+            Spaces(disc, box, 0),
+            SoftmaxPolicy(4, 1),
+            "a Box action space of size 1 needs a GaussianPolicy with action_dim = 1",
+        ),
+        (
+            Spaces(disc, spaces.MultiDiscrete([2, 2]), 0),
+            SoftmaxPolicy(4, 2),
+            "action space must be Discrete or Box, got MultiDiscrete([2 2])",
+        ),
+    ]:
+        with pytest.raises(ValueError, match=exactly(message)):
+            collect_episode(env, policy, gen)
