@@ -755,7 +755,7 @@ def test_episodes_span_rollouts():
     assert ppo.episode_returns == pytest.approx(
         [float(r[:2, 1].sum()), float(r[:5, 0].sum())], abs=1e-12
     )
-    assert ppo.episode_lengths == [2, 5]
+    assert ppo.episode_lengths == [2, 5] and all(type(n) is int for n in ppo.episode_lengths)
     assert ppo._new_returns == pytest.approx([float(r[:5, 0].sum())]) and ppo._new_lengths == [5]
     assert ro.truncated[1].tolist() == [True, False] and not ro.terminated.any()
     ppo.collect()  # no episode ends in steps 7 to 9
@@ -956,7 +956,9 @@ def test_dict_observations_train_like_tensor_ones():
 
 
 def test_reward_scaling_matches_a_loop():
-    script = {2: (flags(2, 1), flags(2)), 4: (flags(2), flags(2, 0)), 5: (flags(2, 0), flags(2))}
+    # env 0 ends at the last step of the first rollout (step 3) and at steps 4 and 5
+    script = {2: (flags(2, 1), flags(2)), 3: (flags(2), flags(2, 0)), 4: (flags(2), flags(2, 0)),
+              5: (flags(2, 0), flags(2))}  # fmt: skip
     env = ScriptedEnv(script=script)
     gamma = 0.9
     ppo = PPO(env, policy_for(), cfg(n_steps=3, gamma=gamma, normalize_rewards=True))
@@ -1191,3 +1193,35 @@ def test_state_dict_contents_and_rng_option():
     assert torch.equal(params(other.policy), params(ppo.policy))
     other.collect()  # the env is not in the checkpoint: the next collect resets it
     assert len(other.env.resets) == resets + 1
+
+
+def test_gym_vector_env_puts_everything_on_its_device():
+    script = {1: (np.array([True, False]), np.array([False, False]))}
+    for dict_obs in (False, True):
+        genv = RecordingVecEnv(spaces.Discrete(2), dict_obs=dict_obs, script=script)
+        env = GymVectorEnv(genv, device="meta")
+        assert env.device == torch.device("meta")
+        obs, _ = env.reset()
+        out = env.step(torch.tensor([0, 1]))
+        tensors = [obs, *out[:4], out[4]["final_observations"]]
+        tensors = [v for x in tensors for v in (x.values() if isinstance(x, dict) else [x])]
+        assert len(tensors) == (9 if dict_obs else 6)
+        assert all(t.device.type == "meta" for t in tensors)
+
+
+def test_nan_gaussian_actor_gives_nan_log_probs_not_a_validation_error():
+    torch.manual_seed(0)
+    p = MLPActorCritic(3, spaces.Box(-1.0, 1.0, (2,)), hidden=(4,)).double()
+    ppo = PPO(ScriptedEnv(), p, cfg(n_steps=2))
+    ppo.reset(seed=0)
+    ro = ppo.collect()
+    with torch.no_grad():
+        p.actor[-1].bias.fill_(math.nan)
+    out = p(ro.obs[0], action=ro.actions[0])  # no distribution argument checks: NaN flows
+    assert bool(out.log_prob.isnan().all()) and bool(out.entropy.isfinite().all())
+    with pytest.raises(NonFiniteLossError, match=r"^PPO loss is nan at iteration 0 "):
+        ppo.update(ro)
+    with pytest.raises(
+        ValueError, match=exactly("policy returned NaN or infinite log_probs (step 0, env 0)")
+    ):
+        ppo.collect()
