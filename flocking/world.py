@@ -398,7 +398,7 @@ class World:
         δ = 2r − |d_ij| > 0 and the normal n = d_ij / |d_ij|: p_i ← p_i + (δ/2)·n, and
         v_i ← v_i − (w/2)·n with w = min(0, (v_i − v_j)·n), the approaching part of the relative
         normal velocity (inelastic contact, equal masses). Coincident robots are pushed apart
-        along ±x, the smaller index towards −x: antisymmetric.
+        along ±x, the smaller index towards +x: antisymmetric.
         """
         r = self.config.agent_radius
         dist = torch.sqrt(d.d2)
