@@ -349,7 +349,8 @@ def test_gym_vector_env_actions():
 
 
 def test_gym_vector_env_observations_and_final_observations():
-    script = {2: (np.array([False, True]), np.array([False, False])),
+    # integer 0/1 flags (step 2) become bool tensors like bool ones (step 3)
+    script = {2: (np.array([0, 1]), np.array([0, 0])),
               3: (np.array([False, False]), np.array([True, False]))}  # fmt: skip
     genv = RecordingVecEnv(spaces.Discrete(2), script=script)
     env = GymVectorEnv(genv)
@@ -363,6 +364,7 @@ def test_gym_vector_env_observations_and_final_observations():
     assert term.dtype == trunc.dtype == torch.bool and term.tolist() == trunc.tolist() == [0, 0]
     obs, rew, term, trunc, info = env.step(torch.tensor([0, 1]))
     assert term.tolist() == [False, True] and trunc.tolist() == [False, False]
+    assert term.dtype == trunc.dtype == torch.bool
     fo = info["final_observations"]  # the current obs, env 1's row replaced by its final obs
     assert fo.dtype == torch.float32
     torch.testing.assert_close(fo, torch.tensor([[2.0, 2.5, 2.25], [-3.0, -2.5, -2.25]]))
