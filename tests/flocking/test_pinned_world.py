@@ -203,67 +203,6 @@ def crowd(cfg: FlockingConfig, centres, size: float, seed: int, fused: bool, spe
     return world(cfg, p.clamp(-L, L).tolist(), o.tolist(), v.tolist(), fused), g
 
 
-# ---------------------------------------------------------------- every step against the oracle
-CROWDS = {
-    # the defaults: crowds in the open, at a wall, in a corner (walls inside the passes)
-    "default": (FlockingConfig(n_agents=6, n_obstacles=4), 0.5),
-    # one pass only, and flags only (no resolution, bodies pass through each other)
-    "one-pass": (FlockingConfig(n_agents=6, n_obstacles=4, collision_iterations=1), 0.5),
-    "no-solver": (FlockingConfig(n_agents=6, n_obstacles=4, collision_iterations=0), 0.5),
-    # a speed cap below the speeds given, a looser and a tighter overlap tolerance
-    "capped": (FlockingConfig(n_agents=6, n_obstacles=4, max_speed=0.7), 0.5),
-    "tolerance": (FlockingConfig(n_agents=7, n_obstacles=3, overlap_tolerance=0.004), 0.45),
-    # bigger obstacles, a smaller arena, other radii and tolerances: nothing hard-wired
-    "other-sizes": (
-        FlockingConfig(
-            n_agents=5,
-            n_obstacles=3,
-            arena_half_size=5.0,
-            agent_spawn_x=(-5.0, -3.0),
-            agent_spawn_y=(-5.0, 5.0),
-            obstacle_spawn_x=(-2.0, 2.0),
-            obstacle_spawn_y=(-5.0, 5.0),
-            agent_radius=0.07,
-            obstacle_radius=0.2,
-            collision_tolerance=0.02,
-            drag=0.4,
-            substeps=6,
-        ),
-        0.7,
-    ),
-}
-
-
-@PATHS
-@pytest.mark.parametrize("name", list(CROWDS))
-def test_crowded_steps_match_the_loop_oracle(name, fused):
-    cfg, size = CROWDS[name]
-    L = cfg.arena_half_size
-    centres = [(0.3, -0.2), (L - 0.2, 1.0), (-L + 0.25, -L + 0.25)]
-    w, g = crowd(cfg, centres, size, seed=len(name), fused=fused)
-    hits_r = hits_o = 0
-    for t in range(6):
-        a = torch.rand(3, cfg.n_agents, 2, generator=g, dtype=F64) * 6 - 3
-        if t >= 3:  # press everyone towards its environment's wall or corner
-            a[1, :, 0], a[2] = 3.0, -2.0
-        c = assert_step_matches_oracle(w, a)
-        hits_r, hits_o = hits_r + int(c.robot.sum()), hits_o + int(c.obstacle.sum())
-    assert hits_r > 0 and hits_o > 0  # contacts of both kinds were exercised
-
-
-@PATHS
-def test_exhaustive_steps_match_the_loop_oracle(fused):
-    """``exhaustive = True`` (every pair, obstacles included, at every substep) is the same step."""
-    cfg = FlockingConfig(n_agents=6, n_obstacles=4)
-    w, g = crowd(cfg, [(0.3, -0.2), (7.3, 1.0)], 0.5, seed=11, fused=fused)
-    w.exhaustive = True
-    hits = 0
-    for _ in range(4):
-        a = torch.rand(2, 6, 2, generator=g, dtype=F64) * 6 - 3
-        hits += int(assert_step_matches_oracle(w, a).obstacle.sum())
-    assert hits > 0
-
-
 @PATHS
 def test_coincident_bodies_are_pushed_apart_along_x(fused):
     """Coincident robots separate along ±x, the smaller index towards +x (sign(j − i) is the
@@ -596,3 +535,179 @@ def test_accelerations_are_cast_to_the_worlds_dtype():
     ws[0].step(a)
     ws[1].step(a.double())
     assert ws[0].positions.dtype == F64 and torch.equal(ws[0].positions, ws[1].positions)
+
+
+@PATHS
+def test_a_lone_robot_against_an_obstacle(fused):
+    """One active robot (no robot pairs at all): the obstacle pushes it out by the whole overlap
+    and removes its velocity into the obstacle; the tangential part stays."""
+    cfg = FlockingConfig(n_agents=1, n_obstacles=2)
+    w = world(cfg, [[[0.13, 0.0]]], [[[0.0, 0.0], [-5.0, -5.0]]], [[[-0.4, 0.3]]], fused)
+    c = assert_step_matches_oracle(w, torch.zeros(1, 1, 2, dtype=F64))
+    assert c.obstacle.tolist() == [[True]] and c.robot.tolist() == [[False]]
+    assert abs(float(w.velocities[0, 0, 0])) < 0.02  # keep·0.4 = 0.3 into it before
+    assert float(w.velocities[0, 0, 1]) > 0.2
+
+
+def test_a_lone_robot_is_drawn_clear_of_a_lone_obstacle():
+    """One robot and one obstacle drawn in the same small corner box: the robot is redrawn
+    until it is clear of the obstacle (a single body still goes through the rounds)."""
+    cfg = FlockingConfig(
+        n_agents=1,
+        n_obstacles=1,
+        agent_spawn_x=(-7.5, -7.0),
+        agent_spawn_y=(7.0, 7.5),
+        obstacle_spawn_x=(-7.5, -7.0),
+        obstacle_spawn_y=(7.0, 7.5),
+    )
+    w = World(cfg, 6, dtype=F64, generator=torch.Generator().manual_seed(1))
+    n = [0]
+    draw = World._uniform
+
+    def counting(self, *args):
+        n[0] += 1
+        return draw(self, *args)
+
+    World._uniform = counting
+    try:
+        w.reset()
+    finally:
+        World._uniform = draw
+    assert n[0] > 3  # the robot was redrawn
+    robots, obstacles = oracle_spawn(torch.Generator().manual_seed(1), cfg, 6)
+    torch.testing.assert_close(w.positions, torch.tensor(robots, dtype=F64), rtol=0, atol=1e-12)
+    torch.testing.assert_close(w.obstacles, torch.tensor(obstacles, dtype=F64), rtol=0, atol=1e-12)
+    gaps = torch.linalg.vector_norm(w.positions - w.obstacles, dim=-1) - 0.15
+    assert bool((gaps >= 0.05).all())
+
+
+def test_a_reset_of_two_of_three_envs():
+    w = World(SPAWN, 3, dtype=F64, generator=torch.Generator().manual_seed(6))
+    w.reset()
+    kept = w.positions[1].clone()
+    state = w.generator.get_state()
+    w.reset(torch.tensor([True, False, True]))
+    twin = torch.Generator()
+    twin.set_state(state)
+    robots, obstacles = oracle_spawn(twin, SPAWN, 2)
+    torch.testing.assert_close(
+        w.positions[[0, 2]], torch.tensor(robots, dtype=F64), rtol=0, atol=1e-12
+    )
+    torch.testing.assert_close(
+        w.obstacles[[0, 2]], torch.tensor(obstacles, dtype=F64), rtol=0, atol=1e-12
+    )
+    assert torch.equal(w.positions[1], kept)
+    assert w.target_pos.tolist() == [[1.5, -2.0]] * 3
+
+
+def test_a_float64_world_keeps_all_of_its_state_in_float64():
+    w = World(FlockingConfig(n_agents=3, n_obstacles=2), 2, dtype=F64)
+    for name in ("positions", "velocities", "obstacles", "target_pos", "target_vel"):
+        assert getattr(w, name).dtype == F64, name
+    w.fused = False  # the plain path keeps the target's dtype too
+    w.step(torch.zeros(2, 3, 2, dtype=F64))
+    for name in ("positions", "velocities", "target_pos", "target_vel"):
+        assert getattr(w, name).dtype == F64, name
+
+
+@PATHS
+def test_a_robot_at_the_origin_with_an_empty_candidate_slot(fused):
+    """Robot 1 has two candidates, robot 0 one: robot 0's second slot is empty and points at the
+    far-away sentinel, which must stay far away (not at the origin, next to robot 0)."""
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    w = world(cfg, [[[0.0, 0.0], [0.12, 0.0], [0.24, 0.0]]], None, None, fused)
+    c = assert_step_matches_oracle(w, torch.zeros(1, 3, 2, dtype=F64))
+    assert w.positions[0].tolist() == [[0.0, 0.0], [0.12, 0.0], [0.24, 0.0]]
+    assert not c.robot.any()
+
+
+@PATHS
+def test_a_robot_pushed_along_y_out_of_its_budget(fused):
+    """The budget is a distance in the plane: the same push as above, along y."""
+    cfg = FlockingConfig(n_agents=4, n_obstacles=1)
+    p = [[[0.0, 0.0], [0.0, -0.001], [0.0, -0.001], [3.0, 3.0]]]
+    w = world(cfg, p, [[[0.0, 0.19]]], None, fused)
+    c = assert_step_matches_oracle(w, torch.zeros(1, 4, 2, dtype=F64))
+    assert float(0.19 - w.positions[0, 0, 1]) == pytest.approx(0.15, abs=2e-3)
+    assert bool(c.obstacle[0, 0])
+
+
+@PATHS
+def test_the_target_is_the_robots_integrator_walled_at_the_arena(fused):
+    """The target: drag, then per substep v += a·h, p += v·h, clamped to [−L, L]² with its
+    velocity out through the wall zeroed (the arena's wall, not the robots' L − r). The same
+    float operations as the oracle, so the same floats."""
+    cfg = FlockingConfig(
+        n_agents=1, n_obstacles=0, target_acceleration=(0.7, -0.3), target_start=(7.3, -7.4)
+    )
+    w = World(cfg, 2, dtype=F64, generator=torch.Generator().manual_seed(0))
+    w.fused = fused
+    w.reset()
+    w.target_vel = torch.tensor([[1.1, 0.2], [-0.5, -1.0]], dtype=F64)
+    for _ in range(4):
+        want = oracle_step(w, torch.zeros(2, 1, 2, dtype=F64))
+        w.step(torch.zeros(2, 1, 2, dtype=F64))
+        assert w.target_pos.tolist() == want[2] and w.target_vel.tolist() == want[3]
+    assert float(w.target_pos[0, 0]) == 7.5 and float(w.target_vel[0, 0]) == 0.0
+    assert float(w.target_pos[1, 1]) == -7.5 and float(w.target_vel[1, 1]) == 0.0
+
+
+# ---------------------------------------------------------------- crowds, every step against the oracle (last: the slowest)
+CROWDS = {
+    # the defaults: crowds in the open, at a wall, in a corner (walls inside the passes)
+    "default": (FlockingConfig(n_agents=6, n_obstacles=4), 0.5),
+    # one pass only, and flags only (no resolution, bodies pass through each other)
+    "one-pass": (FlockingConfig(n_agents=6, n_obstacles=4, collision_iterations=1), 0.5),
+    "no-solver": (FlockingConfig(n_agents=6, n_obstacles=4, collision_iterations=0), 0.5),
+    # a speed cap below the speeds given, a looser and a tighter overlap tolerance
+    "capped": (FlockingConfig(n_agents=6, n_obstacles=4, max_speed=0.7), 0.5),
+    "tolerance": (FlockingConfig(n_agents=7, n_obstacles=3, overlap_tolerance=0.004), 0.45),
+    # bigger obstacles, a smaller arena, other radii and tolerances: nothing hard-wired
+    "other-sizes": (
+        FlockingConfig(
+            n_agents=5,
+            n_obstacles=3,
+            arena_half_size=5.0,
+            agent_spawn_x=(-5.0, -3.0),
+            agent_spawn_y=(-5.0, 5.0),
+            obstacle_spawn_x=(-2.0, 2.0),
+            obstacle_spawn_y=(-5.0, 5.0),
+            agent_radius=0.07,
+            obstacle_radius=0.2,
+            collision_tolerance=0.02,
+            drag=0.4,
+            substeps=6,
+        ),
+        0.7,
+    ),
+}
+
+
+@PATHS
+@pytest.mark.parametrize("name", list(CROWDS))
+def test_crowded_steps_match_the_loop_oracle(name, fused):
+    cfg, size = CROWDS[name]
+    L = cfg.arena_half_size
+    centres = [(0.3, -0.2), (L - 0.2, 1.0), (-L + 0.25, -L + 0.25)]
+    w, g = crowd(cfg, centres, size, seed=len(name), fused=fused)
+    hits_r = hits_o = 0
+    for t in range(6):
+        a = torch.rand(3, cfg.n_agents, 2, generator=g, dtype=F64) * 6 - 3
+        if t >= 3:  # press everyone towards its environment's wall or corner
+            a[1, :, 0], a[2] = 3.0, -2.0
+        c = assert_step_matches_oracle(w, a)
+        hits_r, hits_o = hits_r + int(c.robot.sum()), hits_o + int(c.obstacle.sum())
+    assert hits_r > 0 and hits_o > 0  # contacts of both kinds were exercised
+
+
+@PATHS
+def test_exhaustive_steps_match_the_loop_oracle(fused):
+    """``exhaustive = True`` (every pair, obstacles included, at every substep) is the same step."""
+    cfg = FlockingConfig(n_agents=6, n_obstacles=4)
+    w, g = crowd(cfg, [(0.3, -0.2), (7.3, 1.0)], 0.5, seed=11, fused=fused)
+    w.exhaustive = True
+    hits = 0
+    for _ in range(4):
+        a = torch.rand(2, 6, 2, generator=g, dtype=F64) * 6 - 3
+        hits += int(assert_step_matches_oracle(w, a).obstacle.sum())
+    assert hits > 0
