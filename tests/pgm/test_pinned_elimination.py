@@ -579,6 +579,23 @@ def test_caches_of_list_models_are_bounded_oldest_first_and_freed_with_their_fac
     finally:
         sys.unraisablehook = hook
     assert key not in elimination._CACHES
+    # factors freed together by the cycle collector: every one's callback runs, the first drops
+    # the entry and the others find it gone
+    factors, _ = random_model(99, n_vars=3, n_factors=3)
+    variable_elimination(factors, ["V1"])
+    key = tuple(map(id, factors))
+    cycle = [factors]
+    cycle.append(cycle)
+    sys.unraisablehook = seen.append
+    gc.disable()
+    try:
+        del factors, cycle
+        assert key in elimination._CACHES
+        gc.collect()
+    finally:
+        gc.enable()
+        sys.unraisablehook = hook
+    assert key not in elimination._CACHES
     assert seen == []
 
 
@@ -710,6 +727,18 @@ def test_auto_compares_only_above_the_small_table_size_and_refuses_tables_above_
     assert elimination_order(factors, candidates=[cand]) == cand
     monkeypatch.setattr(elimination, "MAX_TABLE_ENTRIES", 287)  # now only natural's fits
     assert elimination_order(factors, candidates=[cand]) == natural
+    # an observed variable joined to every other: taken out of the graph before the costs too
+    e = [
+        Factor(["E", v], [5, f.cardinality[0]], np.ones((5, f.cardinality[0])))
+        for v, f in ((f.variables[0], f) for f in factors[:7])
+    ]
+    with_e = factors + e
+    monkeypatch.setattr(elimination, "MAX_TABLE_ENTRIES", 1 << 24)
+    monkeypatch.setattr(elimination, "SMALL_TABLE_ENTRIES", 288)
+    assert simulate_cost(with_e, greedy, ["E"])[2] == 288
+    assert elimination_order(with_e, exclude=["E"]) == greedy
+    monkeypatch.setattr(elimination, "SMALL_TABLE_ENTRIES", 287)
+    assert elimination_order(with_e, exclude=["E"]) == natural
 
 
 def test_joins_up_to_the_letter_and_size_limits(monkeypatch):
@@ -811,8 +840,11 @@ def test_products_that_underflow_are_formed_in_logs():
             assert np.allclose(got.values, want, rtol=1e-9, atol=0)
         for order in (["B", "C", "D", "E", "A"], ["E", "A", "D", "C", "B"]):
             order = [v for v in order if v not in q]
-            got = variable_elimination(factors, q, order=order)
-            assert np.allclose(got.values, want, rtol=1e-9, atol=0)
+            for run in (variable_elimination, _variable_elimination_plain):
+                got = run(factors, q, order=order)
+                assert np.allclose(got.values, want, rtol=1e-9, atol=0)
+    with pytest.raises(ValueError, match="elimination order must list each of"):
+        _variable_elimination_plain(factors, ["A"], order=["B", "C", "D"])
     m = all_marginals(factors)
     for v in card:
         assert np.allclose(m[v].values, log_brute(factors, card, [v]), rtol=1e-9, atol=0)
@@ -1027,6 +1059,24 @@ def test_the_kept_pass_is_kept_up_to_its_size_limit(monkeypatch):
     assert c._pass[2][len(fresh) :] == []  # nothing kept of the pass without evidence
     assert (("V1",), frozenset(), None) not in c._plans  # and no path plans
     assert all(p.safe for p in c._plans.values())
+
+
+def test_a_table_exactly_at_the_drift_limit_is_not_recentred(monkeypatch):
+    factors, _ = random_model(16, n_vars=6, n_factors=8, low=0.05, high=20.0)
+    order = elimination_order(factors)
+    first = elimination.EliminationCache(factors).own_plan(frozenset(), order)
+    assert not any(s.shift for s in first.steps)
+    n_init = len(factors)
+    centres = [abs(lo + hi) / 2 for lo, hi in first.state.bounds[n_init:]]
+    edge = max(centres)
+    assert round(edge / math.log(2.0)) != 0
+    monkeypatch.setattr(elimination, "SAFE_LOG_DRIFT", edge)
+    again = elimination.EliminationCache(factors).own_plan(frozenset(), order)
+    assert not any(s.shift for s in again.steps)
+    monkeypatch.setattr(elimination, "SAFE_LOG_DRIFT", edge * (1 - 1e-12))
+    again = elimination.EliminationCache(factors).own_plan(frozenset(), order)
+    j = centres.index(edge)
+    assert [bool(s.shift) for s in again.steps[: j + 1]] == [False] * j + [True]
 
 
 @pytest.mark.parametrize("side", ["lo", "hi"])
