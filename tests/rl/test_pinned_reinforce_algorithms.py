@@ -683,6 +683,16 @@ def test_seed_seeds_the_first_reset_and_the_sampler():
     env = SeedLog(TreasureHuntEnv())
     reinforce(env, SoftmaxPolicy.tabular(4, 4), n_episodes=2)
     assert env.seeds == [0, None]  # seed 0 by default
+    env = SeedLog(TreasureHuntEnv())
+    reinforce_with_baseline(
+        env, SoftmaxPolicy.tabular(4, 4), ValueFunction.tabular(4), n_episodes=2
+    )
+    assert env.seeds == [0, None]
+    envs = SyncVectorEnv([lambda: SeedLog(TreasureHuntEnv())] * 2)
+    reinforce_batched(envs, SoftmaxPolicy.tabular(4, 4), ValueFunction.tabular(4), n_iterations=2)
+    # seed + k for env k at the first reset; autoresets and later rounds unseeded
+    assert [sub.seeds[0] for sub in envs.envs] == [0, 1]
+    assert all(seed is None for sub in envs.envs for seed in sub.seeds[1:])
     again = reinforce(TreasureHuntEnv(), SoftmaxPolicy.tabular(4, 4), n_episodes=3, seed=4)
     assert again.episode_returns == h.episode_returns
     assert again.policy_losses == h.policy_losses
