@@ -1227,3 +1227,26 @@ def test_nan_gaussian_actor_gives_nan_log_probs_not_a_validation_error():
         ValueError, match=exactly("policy returned NaN or infinite log_probs (step 0, env 0)")
     ):
         ppo.collect()
+
+
+def test_cuda_rng_state_is_saved_and_restored_on_a_cuda_trainer_only(monkeypatch):
+    # torch.cuda's RNG functions replaced by recorders: the checkpoint logic runs without a GPU
+    fake, calls = torch.arange(4, dtype=torch.uint8), []
+    monkeypatch.setattr(torch.cuda, "get_rng_state", lambda device: (fake, device))
+    monkeypatch.setattr(torch.cuda, "set_rng_state", lambda s, device: calls.append((s, device)))
+
+    def trainer(device):
+        return PPO(ScriptedEnv(), policy_for(), cfg(n_steps=2), device=device)
+
+    gpu, cpu = trainer("cuda"), trainer("cpu")
+    state = gpu.state_dict()
+    assert state["cuda_rng_state"] == (fake, torch.device("cuda"))
+    assert "cuda_rng_state" not in cpu.state_dict()
+    state["cuda_rng_state"] = fake
+    gpu.load_state_dict(state)
+    assert len(calls) == 1 and calls[0][0] is fake and calls[0][1] == torch.device("cuda")
+    gpu.load_state_dict(state, restore_rng=False)
+    cpu.load_state_dict(state)  # a CUDA checkpoint on a CPU trainer: CUDA is left alone
+    del state["cuda_rng_state"]
+    gpu.load_state_dict(state)  # a CPU checkpoint on a CUDA trainer: nothing to restore
+    assert len(calls) == 1
