@@ -1161,6 +1161,10 @@ def test_train_iteration_stats():
     s1 = ppo.train_iteration()  # env 1 terminates at step 2
     elapsed = time.perf_counter() - t0
     assert s1["iteration"] == 1 and s1["global_step"] == 6 and s1["agent_steps"] == 6
+    # the counters are ints (update's own "iteration" is a float), sps floats
+    assert [type(s1[k]) for k in ("iteration", "global_step", "agent_steps", "n_episodes")] == [
+        int, int, int, int,
+    ]  # fmt: skip
     assert s1["n_episodes"] == 1 and s1["episode_length"] == 2.0
     assert s1["episode_return"] == pytest.approx(ppo.episode_returns[0], abs=1e-12)
     assert 6 / elapsed <= s1["sps"] <= s1["collect_sps"] < 1e9
