@@ -652,6 +652,24 @@ def test_the_target_is_the_robots_integrator_walled_at_the_arena(fused):
     assert float(w.target_pos[1, 1]) == -7.5 and float(w.target_vel[1, 1]) == 0.0
 
 
+@PATHS
+def test_a_gap_of_exactly_the_tolerance_is_not_a_collision(fused):
+    """Collided means a surface gap *below* collision_tolerance: at exactly the tolerance (centres
+    2r + tol, or r + R + tol, apart: the squares compare equal) no flag, one ulp closer a flag."""
+    cfg = FlockingConfig(n_agents=2, n_obstacles=1)
+    r, R, tol = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance
+    rr, ro = 2 * r + tol, r + R + tol
+    assert rr * rr == rr**2 and ro * ro == ro**2  # the world's d² is the threshold itself
+    for shrink, flagged in ((0.0, False), (1.0, True)):
+        d_rr = math.nextafter(rr, 0.0) if shrink else rr
+        d_ro = math.nextafter(ro, 0.0) if shrink else ro
+        p = [[[0.0, 0.0], [d_rr, 0.0]], [[d_ro, 3.0], [-3.0, -3.0]]]  # differences exact
+        w = world(cfg, p, [[[5.0, -5.0]], [[0.0, 3.0]]], None, fused)
+        c = assert_step_matches_oracle(w, torch.zeros(2, 2, 2, dtype=F64))
+        assert c.robot.tolist() == [[flagged, flagged], [False, False]]
+        assert c.obstacle.tolist() == [[False, False], [flagged, False]]
+
+
 # ---------------------------------------------------------------- crowds, every step against the oracle (last: the slowest)
 CROWDS = {
     # the defaults: crowds in the open, at a wall, in a corner (walls inside the passes)
