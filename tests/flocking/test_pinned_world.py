@@ -670,6 +670,26 @@ def test_a_gap_of_exactly_the_tolerance_is_not_a_collision(fused):
         assert c.obstacle.tolist() == [[False, False], [flagged, False]]
 
 
+@PATHS
+def test_a_lone_robot_wedged_between_two_obstacles(fused):
+    """One robot with two obstacles in reach, each in the reach of no other robot: both are its
+    candidates (the candidate lists are sized by the robot with the most, not by the obstacle)."""
+    cfg = FlockingConfig(n_agents=2, n_obstacles=2)
+    w = world(
+        cfg,
+        [[[0.0, 0.0], [-4.0, 4.0]]],
+        [[[0.14, 0.0], [0.0, 0.14]]],
+        [[[0.3, 0.2], [0.0, 0.0]]],
+        fused,
+    )
+    c = assert_step_matches_oracle(w, torch.zeros(1, 2, 2, dtype=F64))
+    assert c.obstacle.tolist() == [[True, False]]
+    x, y = w.positions[0, 0].tolist()
+    assert x < -0.005 and y < -0.005  # pushed out of both
+    for o in ((0.14, 0.0), (0.0, 0.14)):
+        assert math.dist((x, y), o) >= 0.15 - 1e-3
+
+
 # ---------------------------------------------------------------- crowds, every step against the oracle (last: the slowest)
 CROWDS = {
     # the defaults: crowds in the open, at a wall, in a corner (walls inside the passes)
