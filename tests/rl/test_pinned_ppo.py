@@ -1254,3 +1254,73 @@ def test_cuda_rng_state_is_saved_and_restored_on_a_cuda_trainer_only(monkeypatch
     del state["cuda_rng_state"]
     gpu.load_state_dict(state)  # a CPU checkpoint on a CUDA trainer: nothing to restore
     assert len(calls) == 1
+
+
+def test_update_passes_the_configured_loss_options(monkeypatch):
+    # no advantage normalisation, no value clipping, vf_coef 0.7, ent_coef 0.01, clip_coef 1e-4
+    ppo = _trainer(norm_adv=False, clip_vloss=False, vf_coef=0.7, clip_coef=1e-4,
+                   update_epochs=2, n_minibatches=2)  # fmt: skip
+    ppo.reset(seed=0)
+    torch.manual_seed(0)
+    ro = ppo.collect()
+    calls, loss_fn = [], rl.ppo.ppo_loss
+
+    def loss(*args, **kwargs):
+        out = loss_fn(*args, **kwargs)
+        calls.append((tuple(a.detach().clone() for a in args), out[0].detach(), out[1]))
+        return out
+
+    monkeypatch.setattr(rl.ppo, "ppo_loss", loss)
+    ppo.update(ro)
+    assert len(calls) == 4
+    clipped_differs = False
+    raw = set(ro.advantages.flatten().tolist())
+    for (_, _, adv, new_v, old_v, ret, _), total, st in calls:
+        assert set(adv.tolist()) <= raw  # the advantages as collected, not normalised
+        assert float(st["value_loss"]) == pytest.approx(float(value_loss(new_v, old_v, ret, None)))
+        clipped_differs |= float(value_loss(new_v, old_v, ret, 1e-4)) > float(st["value_loss"])
+        expected = st["policy_loss"] + 0.7 * st["value_loss"] - 0.01 * st["entropy"]
+        assert float(total) == pytest.approx(float(expected), rel=1e-12)
+    assert clipped_differs  # clipping would have changed a value loss
+    assert float(ro.advantages.mean().abs()) > 1e-3  # normalising would have changed them
+
+
+class SometimesUsed(nn.Module):
+    """An actor-critic with an extra parameter w that only env 1's rows use (V += w)."""
+
+    def __init__(self):
+        super().__init__()
+        self.inner, self.w = policy_for(), nn.Parameter(torch.zeros((), dtype=F64))
+        self.used = []
+
+    def get_value(self, obs):
+        return self.inner.get_value(obs)
+
+    def forward(self, obs, action=None):
+        out = self.inner(obs, action)
+        rows = obs[..., 0] > 0.5
+        if action is not None:
+            self.used.append(bool(rows.any()))
+        if bool(rows.any()):
+            out = out._replace(value=torch.where(rows, out.value + self.w, out.value))
+        return out
+
+
+def test_a_parameter_unused_by_a_minibatch_is_not_stepped():
+    p = SometimesUsed()
+    ppo = PPO(ScriptedEnv(), p, cfg(n_steps=2, n_minibatches=4, update_epochs=3))
+    ppo.reset(seed=0)
+    torch.manual_seed(1)
+    ro = ppo.collect()
+    w_after = []
+    ppo.optimizer.register_step_post_hook(lambda *_: w_after.append(float(p.w.detach())))
+    ppo.update(ro)
+    assert len(w_after) == len(p.used) == 12
+    moved_then_unused = False
+    for k in range(1, 12):
+        if not p.used[k]:  # its gradient is None (zero_grad sets it so): Adam leaves w alone
+            assert w_after[k] == w_after[k - 1]
+            moved_then_unused |= any(p.used[:k])
+        else:
+            assert w_after[k] != w_after[k - 1]
+    assert moved_then_unused
