@@ -939,6 +939,11 @@ def test_discrete_spaces_with_a_start_are_shifted():
     np.testing.assert_array_equal(ep.obs, np.tile([0.0, 1.0, 0.0], (4, 1)))
     assert [type(a) for a in env.actions] == [int] * 4
     assert env.actions == (ep.actions - 1).tolist()
+    # an int32 observation, and an info that is not a dict (no masks)
+    env = Spaces(spaces.Discrete(3, start=5), spaces.Discrete(2), np.int32(7), length=2, info=[])
+    ep = collect_episode(env, SoftmaxPolicy(3, 2), torch.Generator().manual_seed(0))
+    np.testing.assert_array_equal(ep.obs, [[0.0, 0.0, 1.0]] * 2)
+    assert ep.masks is None
     # vector envs: int64 action arrays
     envs = SyncVectorEnv(
         [lambda: Spaces(spaces.Discrete(3, start=5), spaces.Discrete(2, start=-1), 7)] * 2
@@ -970,6 +975,17 @@ def test_box_spaces_are_flattened_and_actions_clipped():
         sent = np.array(sub.actions)
         assert sent.dtype == np.float32 and sent.shape == (3, 2)
         np.testing.assert_array_equal(sent, np.clip(b.actions[:, k].numpy(), -1, 1))
+    # a Box action space of shape (1, 2): the policy's flat actions reshaped, one env or K = 3
+    box12 = spaces.Box(-1.0, 1.0, (1, 2), np.float32)
+    env12 = Spaces(spaces.Box(-10, 10, (2, 3)), box12, obs, length=2)
+    ep12 = collect_episode(env12, pi, torch.Generator().manual_seed(0))
+    assert [np.shape(a) for a in env12.actions] == [(1, 2)] * 2
+    np.testing.assert_array_equal(env12.actions[0], np.clip(ep12.actions[0].numpy()[None], -1, 1))
+    envs = SyncVectorEnv([lambda: Spaces(spaces.Box(-10, 10, (2, 3)), box12, obs, length=2)] * 3)
+    b = collect_synchronous(envs, pi, torch.Generator().manual_seed(0))
+    for k, sub in enumerate(envs.envs):
+        assert [np.shape(a) for a in sub.actions] == [(1, 2)] * 2
+        np.testing.assert_array_equal(sub.actions[1], np.clip(b.actions[1, k].numpy()[None], -1, 1))
     # the same seed, the same episode
     again = collect_episode(env, pi, torch.Generator().manual_seed(0))
     torch.testing.assert_close(again.actions, ep.actions)
