@@ -1324,3 +1324,16 @@ def test_a_parameter_unused_by_a_minibatch_is_not_stepped():
         else:
             assert w_after[k] != w_after[k - 1]
     assert moved_then_unused
+
+
+def test_ppo_loss_statistics_use_the_log_ratio():
+    # old log-probabilities far from 0: rho = exp(new - old) = (1.5, 0.9)
+    old_lp = torch.tensor([-0.7, -2.0], dtype=F64)
+    new_lp = old_lp + torch.tensor([math.log(1.5), math.log(0.9)], dtype=F64)
+    z = torch.zeros(2, dtype=F64)
+    adv = torch.tensor([1.0, -1.0], dtype=F64)
+    loss, st = ppo_loss(new_lp, old_lp, adv, z, z, z, z, clip_coef=0.2)
+    kl = ((0.5 - math.log(1.5)) + (-0.1 - math.log(0.9))) / 2
+    assert float(st["approx_kl"]) == pytest.approx(kl, abs=1e-12)
+    assert float(st["clipfrac"]) == 0.5
+    assert float(loss) == pytest.approx((-1.2 + 0.9) / 2, abs=1e-12)
