@@ -690,6 +690,16 @@ def test_a_lone_robot_wedged_between_two_obstacles(fused):
         assert math.dist((x, y), o) >= 0.15 - 1e-3
 
 
+@PATHS
+def test_the_all_pairs_recomputation_keeps_the_walls(fused):
+    """The push out of the budget, next to the east wall: the first attempt runs without walls
+    (no robot could reach one), the all-pairs recomputation must clamp robot 0 at L − r."""
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    w = world(cfg, [[[7.4, 0.0], [7.399, 0.0], [7.399, 0.0]]], None, None, fused)
+    assert_step_matches_oracle(w, torch.zeros(1, 3, 2, dtype=F64))
+    assert float(w.positions[0, 0, 0]) == 7.45 and float(w.velocities[0, 0, 0]) == 0.0
+
+
 # ---------------------------------------------------------------- crowds, every step against the oracle (last: the slowest)
 CROWDS = {
     # the defaults: crowds in the open, at a wall, in a corner (walls inside the passes)
