@@ -1337,3 +1337,27 @@ def test_ppo_loss_statistics_use_the_log_ratio():
     assert float(st["approx_kl"]) == pytest.approx(kl, abs=1e-12)
     assert float(st["clipfrac"]) == 0.5
     assert float(loss) == pytest.approx((-1.2 + 0.9) / 2, abs=1e-12)
+
+
+def test_discrete_actor_on_agent_rows_normalises_over_actions():
+    torch.manual_seed(3)
+    p = MLPActorCritic(3, spaces.Discrete(4), hidden=(5,)).double()
+    obs = torch.randn(6, 2, 3, dtype=F64)  # 6 rows of 2 agents
+    act = torch.randint(0, 4, (6, 2))
+    out = p(obs, action=act)
+    dist = Categorical(logits=p.actor(obs))
+    torch.testing.assert_close(out.log_prob, dist.log_prob(act))
+    torch.testing.assert_close(out.entropy, dist.entropy())
+
+
+def test_multi_agent_truncation_without_final_observation_is_refused():
+    trunc = torch.tensor([[False, False], [True, True]])
+    env = ScriptedEnv(n_agents=2, script={2: (torch.zeros(2, 2, dtype=torch.bool), trunc)},
+                      final=False)  # fmt: skip
+    ppo = PPO(env, policy_for(), cfg(n_steps=3))
+    message = (
+        "env 1 was truncated at step 1 but V(final observation) is not finite: the env must give "
+        'info["final_observations"] (SAME_STEP autoreset)'
+    )
+    with pytest.raises(ValueError, match=exactly(message)):
+        ppo.collect()
