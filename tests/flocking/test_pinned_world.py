@@ -517,6 +517,13 @@ def test_n_envs_must_be_a_positive_int(n_envs):
         World(FlockingConfig(n_agents=2, n_obstacles=0), n_envs)
 
 
+def test_a_generator_on_another_device_type_is_refused():
+    with pytest.raises(ValueError, match=r"^generator is on cpu but the world is on meta$"):
+        World(
+            FlockingConfig(n_agents=2, n_obstacles=0), 1, device="meta", generator=torch.Generator()
+        )
+
+
 def test_step_messages():
     w = World(FlockingConfig(n_agents=3, n_obstacles=0), 2)
     with pytest.raises(
