@@ -83,6 +83,14 @@ TESTS: dict[str, tuple[str, ...]] = {
 KILLED = ("killed", "timeout", "segfault")
 
 
+# Tests left out of a module's campaign: a learning run checks that training works, not the
+# arithmetic, and every mutant of a function it calls would run it (13 s alone, minutes under
+# load) unless a faster test killed the mutant first; the loop-oracle tests pin that arithmetic.
+DESELECT: dict[str, tuple[str, ...]] = {
+    "rl/ppo.py": ("tests/rl/test_ppo.py::test_cartpole_learns_within_budget",),
+}
+
+
 def pinned_tests(module: str) -> str:
     """The file of tests written to kill ``module``'s survivors: ``tests/<pkg>/test_pinned_<name>.py``."""
     package, *_, name = module.removesuffix(".py").split("/")
@@ -130,6 +138,12 @@ def _snapshot(module: str, pinned: bool = True) -> Path:
     settings = dict(_mutmut_config())
     settings["only_mutate"] = [module]
     settings["pytest_add_cli_args_test_selection"] = list(test_files(module, pinned))
+    for test in DESELECT.get(module, ()):
+        settings["pytest_add_cli_args"] = [
+            *settings.get("pytest_add_cli_args", []),
+            "--deselect",
+            test,
+        ]
     section = "\n".join(f"{k} = {_toml(v)}" for k, v in settings.items())
     (work / "pyproject.toml").write_text(f"{text.rstrip()}\n\n[tool.mutmut]\n{section}\n")
     return work
