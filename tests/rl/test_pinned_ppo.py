@@ -1361,3 +1361,54 @@ def test_multi_agent_truncation_without_final_observation_is_refused():
     )
     with pytest.raises(ValueError, match=exactly(message)):
         ppo.collect()
+
+
+# --------------------------------------------------------------------------------------------
+# What the complete campaign (learning test deselected) left alive
+# --------------------------------------------------------------------------------------------
+
+
+def test_the_policys_env_kwargs_reach_env_step():
+    """PolicyOutput.env_kwargs (e.g. the Gibbs policy's action_distributions) go to env.step."""
+
+    class KwargsEnv(ScriptedEnv):
+        def __init__(self):
+            super().__init__()
+            self.kwargs = []
+
+        def step(self, actions, **kwargs):
+            self.kwargs.append(kwargs)
+            return super().step(actions)
+
+    class WithKwargs(nn.Module):
+        def __init__(self):
+            super().__init__()
+            self.inner = policy_for()
+
+        def forward(self, obs, action=None):
+            out = self.inner(obs, action)
+            return out._replace(env_kwargs={"action_distributions": out.log_prob.exp()})
+
+        def get_value(self, obs):
+            return self.inner.get_value(obs)
+
+    env = KwargsEnv()
+    ppo = PPO(env, WithKwargs(), cfg(n_steps=3))
+    ro = ppo.collect()
+    assert len(env.kwargs) == 3
+    for t, kw in enumerate(env.kwargs):
+        assert set(kw) == {"action_distributions"}
+        assert torch.allclose(kw["action_distributions"], ro.log_probs[t].exp())
+
+
+@pytest.mark.parametrize("flag", ["terminated", "truncated"])
+def test_a_flag_of_the_wrong_shape_is_named_in_the_error(flag):
+    bad = torch.zeros(2, 1, dtype=torch.bool)  # not the reward shape (2,) nor a leading part
+    ok = torch.zeros(2, dtype=torch.bool)
+    # at step 2: the first step's own check (_check_first_step) catches it at step 1
+    script = {2: (bad, ok) if flag == "terminated" else (ok, bad)}
+    ppo = PPO(ScriptedEnv(script=script), policy_for(), cfg(n_steps=2))
+    with pytest.raises(
+        ValueError, match=rf"^{flag} has shape \(2, 1\); it must be the reward shape \(2,\)"
+    ):
+        ppo.collect()
