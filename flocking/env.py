@@ -143,7 +143,8 @@ class _Buffers:
                 if self._free(buffer):
                     return buffer
         buffer = torch.empty(shape, dtype=like.dtype, device=like.device)
-        self._pool = [b for b in self._pool if b.shape == shape][-(self.size - 1) :] + [buffer]
+        same = [b for b in self._pool if b.shape == shape]
+        self._pool = [*same, buffer][-self.size :]  # at most size, the newest kept
         return buffer
 
 

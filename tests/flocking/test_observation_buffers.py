@@ -12,6 +12,7 @@ import dataclasses
 import gc
 
 import numpy as np
+import pytest
 import torch
 
 from flocking import FlockingConfig, FlockingEnv
@@ -139,3 +140,12 @@ def test_a_numpy_array_of_the_observation_is_not_overwritten_by_later_steps():
     for _ in range(5):
         env.step(actions(env, g), probabilities(env, g))
     np.testing.assert_array_equal(arr, copy)
+
+
+@pytest.mark.parametrize("size", [1, 2, 3])
+def test_the_pool_never_holds_more_than_its_size(size):
+    pool = _Buffers(size=size)
+    like = torch.zeros(1)
+    held = [pool.take((4, 3), like).view(12) for _ in range(6)]  # all held: a new one each time
+    assert len({h.data_ptr() for h in held}) == 6
+    assert len(pool._pool) == size
