@@ -62,6 +62,8 @@ from dataclasses import dataclass, fields
 import torch
 from torch import Tensor
 
+from flocking import kernels
+
 __all__ = [
     "EnergyInputs",
     "GibbsCoefficients",
@@ -529,13 +531,17 @@ def _unary_terms(inputs: EnergyInputs, k: GibbsCoefficients) -> dict[str, Tensor
 
 
 def local_energy_terms(
-    inputs: EnergyInputs, coefficients: GibbsCoefficients | None = None
+    inputs: EnergyInputs,
+    coefficients: GibbsCoefficients | None = None,
+    compiled: bool | None = None,
 ) -> dict[str, Tensor]:
     """Each term of each robot's local energy, ``{name: [n_envs, n_agents]}``, for logging.
 
     Keys ``psi_t, psi_k, psi_c, psi_o, psi_b`` (unary) and ``psi_d, psi_v`` (pairwise, each the mean
     over the robot's neighbours, 0 without neighbours). Their sum is ``-log r_i``. Arguments as
-    :func:`local_rewards`.
+    :func:`local_rewards`. ``compiled``: the pairwise means by `flocking.kernels.pairwise_means`
+    (the same arithmetic over the pairs of N_i only; tests compare) instead of the tensor code
+    below; None: wherever the kernel can run (CPU tensors of one dtype, no autograd).
     """
     k = GibbsCoefficients() if coefficients is None else coefficients
     terms = _unary_terms(inputs, k)
@@ -543,6 +549,33 @@ def local_energy_terms(
     if neighbours is None:
         raise ValueError("inputs.neighbours is needed for the pairwise terms")
     _check_neighbours(neighbours, positions)
+    if compiled is None:
+        compiled = (
+            positions.device.type == "cpu"
+            and velocities.device.type == "cpu"
+            and positions.dtype == velocities.dtype
+            and not (positions.requires_grad or velocities.requires_grad)
+            and kernels.available()
+        )
+    if compiled:  # flocking.kernels.pairwise_means: the pairs of N_i only, in one pass
+        E, N = positions.shape[:2]
+        psi_d = torch.empty(E, N, dtype=positions.dtype)
+        psi_v = torch.empty(E, N, dtype=positions.dtype)
+        scalar = psi_d.numpy().dtype.type
+        kernels.pairwise_means(
+            positions.detach().contiguous().numpy(),
+            velocities.detach().contiguous().numpy(),
+            neighbours.contiguous().numpy(),
+            scalar(k.c_p1),
+            scalar(-k.c_p2),
+            scalar(k.d_r),
+            scalar(k.c_v),
+            scalar(torch.finfo(positions.dtype).tiny),
+            psi_d.numpy(),
+            psi_v.numpy(),
+        )
+        terms["psi_d"], terms["psi_v"] = psi_d, psi_v
+        return terms
     psi_d, psi_v = _pairwise_terms(positions, velocities, k)
     count = neighbours.sum(-1).clamp_min(1).to(positions.dtype)
     zero = torch.zeros((), dtype=positions.dtype, device=positions.device)

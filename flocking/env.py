@@ -82,6 +82,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
 from torch import Tensor
 
+from flocking import kernels
 from flocking.config import FlockingConfig
 from flocking.energies import GibbsCoefficients
 from flocking.geometry import distances, neighbourhoods
@@ -309,11 +310,21 @@ class FlockingEnv:
             cfg.lidar_range,
             cfg.agent_radius if cfg.lidar_from_surface else 0.0,
             cfg.agent_radius if self.reward_scheme.lidar_sees_robots else None,
+            self.world.compiled,
         )
 
     def _distances(self) -> tuple[Tensor, Tensor]:
-        dist = distances(self.world.positions)  # d_ij = |p_ji|, exact (R^d and N_i need it)
-        return dist, neighbourhoods(dist, self.config.interaction_range)
+        """d_ij = |p_ji| (exact: R^d and N_i need it) and N_i; compiled with the world."""
+        p, d_in = self.world.positions, self.config.interaction_range
+        if self.world.compiled:
+            E, N = p.shape[:2]
+            dist = torch.empty(E, N, N, dtype=p.dtype)
+            nbrs = torch.empty(E, N, N, dtype=torch.bool)
+            scalar = dist.numpy().dtype.type
+            kernels.pair_distances(p.contiguous().numpy(), scalar(d_in), dist.numpy(), nbrs.numpy())
+            return dist, nbrs
+        dist = distances(p)
+        return dist, neighbourhoods(dist, d_in)
 
     def _reward_inputs(
         self, accelerations: Tensor, collided: Tensor, dist: Tensor, nbrs: Tensor
@@ -353,18 +364,36 @@ class FlockingEnv:
         # masking pass over the neighbour actions [E, N, K, |A|] (most of a Gibbs step's memory
         # traffic: 100 MB at 8192 envs of 10 robots).
         blank = E * N
-        mask, slot, index = self._neighbour_slots(dist, nbrs, blank)  # its temporaries freed
-        own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
-        rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
-        rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
-        rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
         prev = self._prev_dist
         n_a = prev.shape[-1]
         table = self._prev_table  # A_j with the zero row appended, when step made it so
         if table is None:
             table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
         out = self._actions_buffers.take((E * N * K, n_a), table)
-        acts = torch.index_select(table, 0, slot.view(-1), out=out).view(E, N, K, n_a)
+        if w.compiled:  # one pass of flocking.kernels.neighbourhood fills every slot
+            mask = torch.empty(E, N, K, dtype=torch.bool)
+            index = torch.empty(E, N, K, dtype=torch.long)
+            rel = torch.empty(E, N, K, 4, dtype=w.positions.dtype)
+            acts = out.view(E, N, K, n_a)
+            kernels.neighbourhood(
+                w.positions.contiguous().numpy(),
+                w.velocities.contiguous().numpy(),
+                dist.contiguous().numpy(),
+                nbrs.contiguous().numpy(),
+                table.contiguous().numpy(),
+                blank,
+                mask.numpy(),
+                index.numpy(),
+                rel.numpy(),
+                acts.numpy(),
+            )
+        else:
+            mask, slot, index = self._neighbour_slots(dist, nbrs, blank)  # temporaries freed
+            own = torch.cat((w.positions, w.velocities), -1)  # (p_i, v_i) [E, N, 4]
+            rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
+            rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
+            rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
+            acts = torch.index_select(table, 0, slot.view(-1), out=out).view(E, N, K, n_a)
         return {
             "ego": ego,
             "neighbours": rel,

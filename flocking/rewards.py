@@ -46,6 +46,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from flocking import kernels
 from flocking.config import FlockingConfig
 from flocking.energies import EnergyInputs, GibbsCoefficients, local_energy_terms
 from flocking.metrics import neighbour_alignment
@@ -151,19 +152,55 @@ class SimpleReward(RewardScheme):
         super().__init__(config)
         self._prev_target_dist: Tensor | None = None
         self._prev_spacing: Tensor | None = None
+        # True / False: the compiled kernel / the tensor code for the potentials; None: the kernel
+        # wherever it can run (CPU tensors of one dtype, no autograd).
+        self.compiled: bool | None = None
 
-    def _potentials(self, inputs: RewardInputs) -> tuple[Tensor, Tensor]:
-        to_target = torch.linalg.vector_norm(
-            inputs.positions - inputs.target_position.unsqueeze(1), dim=-1
+    def _potentials(self, inputs: RewardInputs) -> tuple[Tensor, Tensor, Tensor]:
+        """(|p_i − p_c|, Σ_{j≠i} (d_ij − d_r)², #{l : |o_il| < tol}), each ``[E, N]``.
+
+        On CPU one compiled pass (`flocking.kernels.simple_potentials`, tested equal to the
+        tensor code below, which runs elsewhere and when ``compiled`` is False).
+        """
+        cfg = self.config
+        p, target, d, lidar = (
+            inputs.positions,
+            inputs.target_position,
+            inputs.distances,
+            inputs.lidar,
         )
-        err = (inputs.distances - self.config.desired_distance) ** 2
-        N = inputs.positions.shape[1]
-        eye = torch.eye(N, dtype=torch.bool, device=err.device)
+        compiled = self.compiled
+        if compiled is None:
+            same = {t.dtype for t in (p, target, d, lidar)} == {p.dtype}
+            grads = any(t.requires_grad for t in (p, target, d, lidar))
+            cpu = all(t.device.type == "cpu" for t in (p, target, d, lidar))
+            compiled = same and cpu and not grads and kernels.available()
+        if compiled:
+            E, N = p.shape[:2]
+            to_target, spacing = torch.empty(E, N, dtype=p.dtype), torch.empty(E, N, dtype=p.dtype)
+            hits = torch.empty(E, N, dtype=torch.int64)
+            scalar = to_target.numpy().dtype.type
+            kernels.simple_potentials(
+                p.contiguous().numpy(),
+                target.contiguous().numpy(),
+                d.contiguous().numpy(),
+                lidar.contiguous().numpy(),
+                scalar(cfg.desired_distance),
+                scalar(cfg.rc_lidar_tolerance),
+                to_target.numpy(),
+                spacing.numpy(),
+                hits.numpy(),
+            )
+            return to_target, spacing, hits
+        to_target = torch.linalg.vector_norm(p - target.unsqueeze(1), dim=-1)
+        err = (d - cfg.desired_distance) ** 2
+        eye = torch.eye(p.shape[1], dtype=torch.bool, device=err.device)
         spacing = err.masked_fill(eye, 0.0).sum(-1)  # Σ_{j≠i} (d_ij − d_r)²
-        return to_target, spacing
+        hits = (lidar.abs() < cfg.rc_lidar_tolerance).sum(-1)  # o_il ∈ (−tol, tol)
+        return to_target, spacing, hits
 
     def reset(self, inputs: RewardInputs, env_mask: Tensor | None = None) -> None:
-        to_target, spacing = self._potentials(inputs)
+        to_target, spacing, _ = self._potentials(inputs)
         if env_mask is None or self._prev_target_dist is None:
             self._prev_target_dist, self._prev_spacing = to_target, spacing
         else:
@@ -176,8 +213,7 @@ class SimpleReward(RewardScheme):
         if self._prev_target_dist is None or self._prev_spacing is None:
             raise RuntimeError("SimpleReward.reset must be called before the first step")
         cfg = self.config
-        to_target, spacing = self._potentials(inputs)
-        hits = (inputs.lidar.abs() < cfg.rc_lidar_tolerance).sum(-1)  # o_il ∈ (−tol, tol)
+        to_target, spacing, hits = self._potentials(inputs)
         r_c = -cfg.delta_c * hits.to(to_target.dtype)
         r_p = cfg.delta_p * (self._prev_target_dist - to_target)
         N = inputs.positions.shape[1]

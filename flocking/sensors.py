@@ -20,6 +20,9 @@ Cost: only circles whose centre is within s + range + R of the ray origin can be
 (robot, circle) in reach are listed once (`torch.nonzero`) and the l rays are cast against those
 only; the nearest hit per ray is a scatter-min. The work is proportional to the number of nearby
 pairs, not to n_agents·(n_agents + n_obstacles), and the result is exactly the all-pairs minimum.
+On CPU the same cast runs as one compiled loop (`flocking.kernels.lidar_cast`; the torch code
+above it is the reference it is tested against, and runs on other devices): a step of a small
+flock is otherwise a dozen tensor operations whose dispatch costs more than their arithmetic.
 
 >>> import torch
 >>> robot = torch.tensor([[[0.0, 0.0]]])
@@ -36,6 +39,7 @@ from numbers import Real
 import torch
 from torch import Tensor
 
+from flocking import kernels
 from flocking.geometry import near_mask
 
 __all__ = ["ray_directions", "lidar", "cast_rays"]
@@ -116,16 +120,24 @@ def _cast(
     max_range: float,
     ray_start: float,
     exclude_self: bool | int,
+    compiled: bool | None = None,
 ) -> Tensor:
     """`cast_rays` on validated arguments.
 
     ``radius`` is one float, or a float per circle ``[M]`` (one cast over robots and obstacles
     at once). ``exclude_self``: False, True (the circles are the robots), or the column at which
-    the robots start among the circles (robot i is circle ``exclude_self + i``).
+    the robots start among the circles (robot i is circle ``exclude_self + i``). ``compiled``:
+    cast with `flocking.kernels.lidar_cast` (None: wherever it can run, i.e. on CPU).
     """
     E, N, _ = origins.shape
     M = centres.shape[1]
     L = directions.shape[0]
+    if compiled is None:
+        compiled = origins.device.type == "cpu" and kernels.available()
+    if compiled:
+        return _cast_compiled(
+            origins, centres, radius, directions, max_range, ray_start, exclude_self
+        )
     out = torch.full((E * N, L), float(max_range), device=origins.device, dtype=origins.dtype)
     if M == 0 or N == 0:
         return out.view(E, N, L)
@@ -155,6 +167,43 @@ def _cast(
     row = (e * N + i).unsqueeze(-1).expand(-1, L)
     out.scatter_reduce_(0, row, reading, reduce="amin", include_self=True)
     return out.view(E, N, L)
+
+
+def _cast_compiled(
+    origins: Tensor,
+    centres: Tensor,
+    radius: float | Tensor,
+    directions: Tensor,
+    max_range: float,
+    ray_start: float,
+    exclude_self: bool | int,
+) -> Tensor:
+    """`_cast` by `flocking.kernels.lidar_cast`, with the same per-circle R² and reach."""
+    E, N, _ = origins.shape
+    M = centres.shape[1]
+    dtype = origins.dtype
+    if isinstance(radius, Tensor):
+        r64 = radius.detach().to("cpu", torch.float64)
+        radius2 = (r64**2).to(dtype)
+    else:
+        r64 = torch.full((M,), float(radius), dtype=torch.float64)
+        radius2 = torch.full((M,), radius * radius, dtype=dtype)
+    reach2 = (ray_start + max_range + r64) ** 2 + 1e-4
+    first = -1 if exclude_self is False else 0 if exclude_self is True else int(exclude_self)
+    out = torch.empty(E, N, directions.shape[0], dtype=dtype)
+    scalar = radius2.numpy().dtype.type
+    kernels.lidar_cast(
+        origins.detach().contiguous().numpy(),
+        centres.detach().contiguous().to(dtype).numpy(),
+        radius2.numpy(),
+        directions.detach().to(dtype).contiguous().numpy(),
+        scalar(max_range),
+        scalar(ray_start),
+        first,
+        reach2.numpy(),
+        out.numpy(),
+    )
+    return out
 
 
 def lidar(
@@ -206,16 +255,21 @@ def _lidar(
     max_range: float,
     ray_start: float,
     robot_radius: float | None,
+    compiled: bool | None = None,
 ) -> Tensor:
     """`lidar` on checked arguments (robots seen iff ``robot_radius`` is given); the env's call.
+
+    ``compiled`` is `_cast`'s (None: the compiled cast wherever it can run).
 
     Robots and obstacles are cast in one go: the same readings as the minimum of the two casts
     (`cast_rays` each; tests compare), with one pair search instead of two.
     """
     if robot_radius is None:
-        return _cast(positions, obstacles, obstacle_radius, directions, max_range, ray_start, False)
+        return _cast(
+            positions, obstacles, obstacle_radius, directions, max_range, ray_start, False, compiled
+        )
     O, N = obstacles.shape[1], positions.shape[1]
     radii = torch.tensor([obstacle_radius] * O + [robot_radius] * N, dtype=torch.float64)
     circles = torch.cat((obstacles, positions), 1)
     radii = radii.to(positions.device)
-    return _cast(positions, circles, radii, directions, max_range, ray_start, O)
+    return _cast(positions, circles, radii, directions, max_range, ray_start, O, compiled)

@@ -62,11 +62,18 @@ its kind (or to any already placed body of another kind) is redrawn, round after
 conflicts. The loop runs over rounds, never over agents or environments. Spawn boxes are shrunk by
 the body's radius so every body starts inside the arena.
 
-Two implementations of the same step: the fused one (default, ``World.fused = True``) keeps x and y
+Three implementations of the same step. On CPU the default is the compiled one
+(``World.compiled = True``): `flocking.kernels.world_step`, the step below written as loops over
+environments, bodies and candidate pairs and compiled by Numba, one call per step instead of a few
+hundred tensor operations (a small flock's step is bound by their dispatch). Elsewhere (CUDA), or
+with ``compiled = False``, a torch step runs: the fused one (``World.fused = True``) keeps x and y
 stacked in ``[2, bodies]`` tensors with the targets as extra columns, so one operation moves both
 coordinates and the targets ride along with the robots; the plain one (``_run_substeps`` and
-``_move_target``, on split coordinates) is kept beside it as the reference. Both apply the same
-float operations to every body, and tests (tests/flocking/test_fused.py) require bit-equal results.
+``_move_target``, on split coordinates) is kept beside it as the reference. The torch paths apply
+the same float operations to every body, and tests (tests/flocking/test_fused.py) require
+bit-equal results; the kernel applies them too, in float32 to within the rounding of torch's
+vectorised square root (tests/flocking/test_kernels.py), and in float64 it meets the scalar-loop
+oracle as the torch paths do (tests/flocking/test_pinned_world.py).
 
 Randomness comes only from the ``torch.Generator`` passed in; equal seeds give bit-for-bit equal
 runs on the same device (CPU and CUDA generators produce different streams).
@@ -80,6 +87,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from flocking import kernels
 from flocking.config import FlockingConfig
 from flocking.geometry import distances, near_mask, neighbourhoods
 
@@ -235,6 +243,10 @@ class World:
         # (`_run_substeps` + `_move_target`), kept as the reference it is tested equal to.
         self.fused = True
         self._packed_constants: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
+        # True: the whole step in one Numba-compiled kernel (`flocking.kernels.world_step`, the same
+        # arithmetic as the fused step in loops; CPU only). The default wherever it can run.
+        self.compiled = self.device.type == "cpu" and kernels.available()
+        self._kernel_constants: np.ndarray | None = None
 
     # ------------------------------------------------------------------ spawning
     def _uniform(self, shape: tuple[int, ...], box_x, box_y, radius: float) -> Tensor:
@@ -561,6 +573,8 @@ class World:
                 f"accelerations must have shape {(E, N, 2)}, got {tuple(accelerations.shape)}"
             )
         a = accelerations.to(device=self.device, dtype=self.dtype)
+        if self.compiled:
+            return self._run_compiled(a)
         keep = 1.0 - cfg.drag
         ax, ay = a[..., 0].contiguous().view(-1), a[..., 1].contiguous().view(-1)
         start = _Bodies(
@@ -763,6 +777,89 @@ class World:
                     return _Outcome(bodies, hit_r, hit_o, plan.rows, False), p, v
         bodies = _Bodies(p[0, :M], p[1, :M], v[0, :M], v[1, :M])
         return _Outcome(bodies, hit_r, hit_o, plan.rows, True), p, v
+
+    # ------------------------------------------------------------------ the compiled step
+    def _run_compiled(self, a: Tensor) -> Contacts:
+        """`step` by `flocking.kernels.world_step`: the fused step's arithmetic in one call.
+
+        The kernel plans the same candidate pairs as `step` and checks the same displacement
+        budget; when a robot leaves it, the step is redone from the start over every pair. It
+        writes into copies of the state, so tensors handed out earlier keep their values.
+        """
+        if self.device.type != "cpu":
+            raise ValueError(
+                f"World.compiled runs on CPU only; this world is on {self.device} "
+                "(set compiled = False to use the torch step there)"
+            )
+        if not kernels.available():
+            raise RuntimeError(
+                "World.compiled needs Numba (a dependency of gibbs-marl) and GIBBS_MARL_NO_NUMBA "
+                "unset; set compiled = False to use the torch step"
+            )
+        cfg = self.config
+        E, N = self.n_envs, cfg.n_agents
+        r, R, tol, slack = cfg.agent_radius, cfg.obstacle_radius, cfg.collision_tolerance, 0.05
+        c = self._constants_for_kernel()
+        acc = a.detach().contiguous().numpy()
+        obstacles = self.obstacles.detach().contiguous().numpy()
+        hit_r = np.empty((E, N), dtype=np.bool_)
+        hit_o = np.empty((E, N), dtype=np.bool_)
+        for prune in (False,) if self.exhaustive else (True, False):
+            p = self.positions.detach().clone(memory_format=torch.contiguous_format)
+            v = self.velocities.detach().clone(memory_format=torch.contiguous_format)
+            tp = self.target_pos.detach().clone(memory_format=torch.contiguous_format)
+            tv = self.target_vel.detach().clone(memory_format=torch.contiguous_format)
+            within_budget = kernels.world_step(
+                p.numpy(), v.numpy(), acc, obstacles, tp.numpy(), tv.numpy(), c,
+                cfg.substeps, cfg.collision_iterations, cfg.dt,
+                2 * r + tol + slack, r + R + tol + slack / 2, slack, prune, hit_r, hit_o,
+            )  # fmt: skip
+            if within_budget:
+                break
+        self.positions, self.velocities, self.target_pos, self.target_vel = p, v, tp, tv
+        return Contacts(torch.from_numpy(hit_r), torch.from_numpy(hit_o))
+
+    def _constants_for_kernel(self) -> np.ndarray:
+        """`flocking.kernels.WORLD_CONSTANTS` in the state's dtype (made once).
+
+        Each is the Python float the torch step uses as a scalar, rounded to the state's dtype as
+        torch rounds it; the target's increment is the fused step's (float64 product, rounded).
+        """
+        if self._kernel_constants is None:
+            cfg = self.config
+            r, R, tol, slop = (
+                cfg.agent_radius,
+                cfg.obstacle_radius,
+                cfg.collision_tolerance,
+                cfg.overlap_tolerance,
+            )
+            h = cfg.substep_dt
+            values = {
+                "keep": 1.0 - cfg.drag,
+                "h": h,
+                "two_r": 2 * r,
+                "r_plus_R": r + R,
+                "hit_rr": (2 * r + tol) ** 2,
+                "hit_ro": (r + R + tol) ** 2,
+                "deep_rr0": (2 * r) ** 2,
+                "deep_ro0": (r + R) ** 2,
+                "deep_rr": (2 * r - slop) ** 2,
+                "deep_ro": (r + R - slop) ** 2,
+                "eps": _EPS,
+                "wall": cfg.arena_half_size - r,
+                "target_wall": cfg.arena_half_size,
+                "target_dvx": cfg.target_acceleration[0] * h,
+                "target_dvy": cfg.target_acceleration[1] * h,
+                "max_speed": -1.0 if cfg.max_speed is None else cfg.max_speed,
+                "zero": 0.0,
+                "one": 1.0,
+                "half": 0.5,
+            }
+            dtype = torch.empty(0, dtype=self.dtype).numpy().dtype
+            self._kernel_constants = np.array(
+                [values[name] for name in kernels.WORLD_CONSTANTS], dtype=dtype
+            )
+        return self._kernel_constants
 
     # ------------------------------------------------------------------ queries
     def surface_gaps(self) -> tuple[Tensor, Tensor]:

@@ -77,7 +77,8 @@ def loop_observation(env: FlockingEnv, prev: torch.Tensor) -> dict[str, torch.Te
     ("n_agents", "max_neighbours", "actions"),
     [(7, 3, "discrete"), (4, 8, "discrete"), (6, 8, "continuous"), (1, 8, "discrete")],
 )
-def test_neighbour_slots_equal_a_loop_over_robots(n_agents, max_neighbours, actions):
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "torch"])
+def test_neighbour_slots_equal_a_loop_over_robots(n_agents, max_neighbours, actions, compiled):
     cfg = FlockingConfig(
         n_agents=n_agents,
         n_obstacles=3,
@@ -86,6 +87,7 @@ def test_neighbour_slots_equal_a_loop_over_robots(n_agents, max_neighbours, acti
         agent_spawn_y=(-0.8, 0.8),
     )
     env = FlockingEnv(cfg, 3, reward="gibbs", seed=2, actions=actions)
+    env.world.compiled = compiled  # flocking.kernels.neighbourhood, or the gathers it replaces
     env.reset()
     g = torch.Generator().manual_seed(0)
     for _ in range(3):
@@ -115,6 +117,7 @@ def twin_worlds(cfg: FlockingConfig, n_envs: int, seed: int):
     fused, plain = (World(cfg, n_envs, generator=torch.Generator().manual_seed(seed)) for _ in "ab")
     fused.reset()
     plain.reset()
+    fused.compiled = plain.compiled = False  # the two torch paths (test_kernels.py: the kernel)
     plain.fused = False
     return fused, plain
 
@@ -195,10 +198,14 @@ def test_fused_budget_fallback_equals_the_plain_one(monkeypatch):
     assert torch.equal(fused.target_pos, plain.target_pos)
 
 
-def test_the_fused_step_is_the_default():
+def test_the_fused_step_is_the_torch_default():
+    """The fused step is the torch step used where the kernels do not run (test_kernels.py)."""
     from flocking.world import World
 
-    assert World(FlockingConfig(), 1).fused is True
+    w = World(FlockingConfig(), 1)
+    assert w.fused is True
+    w.compiled = False
+    w.step(torch.zeros(1, w.config.n_agents, 2))  # runs the fused torch step
 
 
 # ---------------------------------------------------------------- LIDAR: one cast for robots and obstacles

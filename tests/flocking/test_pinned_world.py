@@ -179,7 +179,8 @@ def world(cfg: FlockingConfig, positions, obstacles=None, velocities=None, fused
     """A float64 world in a hand-made state (``positions`` [E][N][2], ``obstacles`` [E][O][2])."""
     p = torch.tensor(positions, dtype=F64)
     w = World(cfg, p.shape[0], dtype=F64, generator=torch.Generator().manual_seed(0))
-    w.fused = fused
+    w.compiled = fused == "compiled"  # flocking.kernels.world_step
+    w.fused = fused is not False
     w.positions = p
     if obstacles is not None:
         w.obstacles = torch.tensor(obstacles, dtype=F64).reshape(p.shape[0], cfg.n_obstacles, 2)
@@ -188,7 +189,9 @@ def world(cfg: FlockingConfig, positions, obstacles=None, velocities=None, fused
     return w
 
 
-PATHS = pytest.mark.parametrize("fused", [True, False], ids=["fused", "plain"])
+PATHS = pytest.mark.parametrize(
+    "fused", [True, False, "compiled"], ids=["fused", "plain", "compiled"]
+)
 
 
 def crowd(cfg: FlockingConfig, centres, size: float, seed: int, fused: bool, speed: float = 1.0):
@@ -611,7 +614,7 @@ def test_a_float64_world_keeps_all_of_its_state_in_float64():
     w = World(FlockingConfig(n_agents=3, n_obstacles=2), 2, dtype=F64)
     for name in ("positions", "velocities", "obstacles", "target_pos", "target_vel"):
         assert getattr(w, name).dtype == F64, name
-    w.fused = False  # the plain path keeps the target's dtype too
+    w.fused = w.compiled = False  # the plain path keeps the target's dtype too
     w.step(torch.zeros(2, 3, 2, dtype=F64))
     for name in ("positions", "velocities", "target_pos", "target_vel"):
         assert getattr(w, name).dtype == F64, name
@@ -648,7 +651,8 @@ def test_the_target_is_the_robots_integrator_walled_at_the_arena(fused):
         n_agents=1, n_obstacles=0, target_acceleration=(0.7, -0.3), target_start=(7.3, -7.4)
     )
     w = World(cfg, 2, dtype=F64, generator=torch.Generator().manual_seed(0))
-    w.fused = fused
+    w.compiled = fused == "compiled"
+    w.fused = fused is not False
     w.reset()
     w.target_vel = torch.tensor([[1.1, 0.2], [-0.5, -1.0]], dtype=F64)
     for _ in range(4):

@@ -228,6 +228,7 @@ def test_budget_fallback_recomputes_over_all_pairs(monkeypatch):
     cfg = FlockingConfig(n_agents=40, n_obstacles=30, agent_spawn_x=(-7.5, -6.5))
     fast, slow = make(cfg, n_envs=2, seed=4), make(cfg, n_envs=2, seed=4)
     fast.fused = False  # the plain path (test_fused.py checks the fused one's fallback)
+    fast.compiled = slow.compiled = False  # test_kernels.py checks the kernel's fallback
     slow.exhaustive = True
     calls = []
     original = World._run_substeps
@@ -278,6 +279,7 @@ def deepest_overlap(positions, obstacles, cfg: FlockingConfig) -> float:
 def run_recording_substeps(monkeypatch, w: World, action, steps: int) -> float:
     """Step ``w`` under ``action(w)``; the deepest overlap after every substep (loop oracle)."""
     seen = []
+    w.compiled = False  # the torch paths, observed per substep (test_kernels.py: the kernel)
     if w.fused:  # the default: packed [2, bodies] state, robots first
         packed = World._project_packed
 
