@@ -507,7 +507,10 @@ def unary_energy(inputs: EnergyInputs, coefficients: GibbsCoefficients | None = 
     return sum(_unary_terms(inputs, k).values())
 
 
-def _unary_terms(inputs: EnergyInputs, k: GibbsCoefficients) -> dict[str, Tensor]:
+def _unary_terms(
+    inputs: EnergyInputs, k: GibbsCoefficients, compiled: bool = False
+) -> dict[str, Tensor]:
+    """The five unary terms; ``compiled``: by `flocking.kernels.unary_terms` (one pass)."""
     if not isinstance(inputs, EnergyInputs):
         raise TypeError(f"inputs must be an EnergyInputs, got {type(inputs).__name__}")
     p, v, a, lidar = inputs.positions, inputs.velocities, inputs.actions, inputs.lidar
@@ -516,6 +519,25 @@ def _unary_terms(inputs: EnergyInputs, k: GibbsCoefficients) -> dict[str, Tensor
     _check_vectors("actions", a, p)
     _check_lidar(lidar, p)
     angles = _ray_angles(lidar, inputs.lidar_range, inputs.ray_angles, inputs.ray_start)
+    if compiled:
+        p_c = _target("target_position", inputs.target_position, p)
+        v_c = _target("target_velocity", inputs.target_velocity, v)
+        out = torch.empty(5, *p.shape[:2], dtype=p.dtype)
+        consts = [k.c_t1, k.c_t2, k.c_k, k.c_c, k.c_o1, -k.c_o2, k.d_or, k.c_b]
+        consts += [torch.finfo(p.dtype).tiny, inputs.lidar_range, inputs.ray_start]
+        kernels.unary_terms(
+            p.detach().contiguous().numpy(),
+            v.detach().contiguous().numpy(),
+            p_c.detach().reshape(-1, 2).contiguous().numpy(),
+            v_c.detach().reshape(-1, 2).contiguous().numpy(),
+            a.detach().contiguous().numpy(),
+            lidar.detach().contiguous().numpy(),
+            torch.cos(angles).contiguous().numpy(),
+            torch.sin(angles).contiguous().numpy(),
+            torch.tensor(consts, dtype=torch.float64).to(p.dtype).numpy(),
+            out.numpy(),
+        )
+        return dict(zip(("psi_t", "psi_k", "psi_c", "psi_o", "psi_b"), out.unbind(0), strict=True))
     d_oi, offsets, visible = _nearest(lidar, inputs.lidar_range, angles, inputs.ray_start)
     return {
         "psi_t": position_tracking(p, inputs.target_position, k),
@@ -544,19 +566,19 @@ def local_energy_terms(
     below; None: wherever the kernel can run (CPU tensors of one dtype, no autograd).
     """
     k = GibbsCoefficients() if coefficients is None else coefficients
-    terms = _unary_terms(inputs, k)
+    if compiled is None and isinstance(inputs, EnergyInputs):
+        tensors = [getattr(inputs, f.name) for f in fields(inputs)]
+        tensors = [t for t in tensors if isinstance(t, Tensor) and t.is_floating_point()]
+        compiled = (
+            all(t.device.type == "cpu" and t.dtype == inputs.positions.dtype for t in tensors)
+            and not any(t.requires_grad for t in tensors)
+            and kernels.available()
+        )
+    terms = _unary_terms(inputs, k, bool(compiled))
     positions, velocities, neighbours = inputs.positions, inputs.velocities, inputs.neighbours
     if neighbours is None:
         raise ValueError("inputs.neighbours is needed for the pairwise terms")
     _check_neighbours(neighbours, positions)
-    if compiled is None:
-        compiled = (
-            positions.device.type == "cpu"
-            and velocities.device.type == "cpu"
-            and positions.dtype == velocities.dtype
-            and not (positions.requires_grad or velocities.requires_grad)
-            and kernels.available()
-        )
     if compiled:  # flocking.kernels.pairwise_means: the pairs of N_i only, in one pass
         E, N = positions.shape[:2]
         psi_d = torch.empty(E, N, dtype=positions.dtype)

@@ -134,7 +134,11 @@ class _Buffers:
         return self._alone is not None and self._holders(buffer) == self._alone
 
     def take(self, shape: tuple[int, ...], like: Tensor) -> Tensor:
-        """A tensor of ``shape`` with ``like``'s dtype and device, free for this step to fill."""
+        """A tensor of ``shape`` with ``like``'s dtype and device, free for this step to fill.
+
+        Hand out a view of it, never the tensor itself: a caller who holds the pooled tensor
+        object adds no reference to its storage, so the pool could not see it taken.
+        """
         for buffer in self._pool:
             if (
                 buffer.shape == shape
@@ -225,6 +229,14 @@ class FlockingEnv:
         self._lidar: Tensor | None = None
         # the neighbour actions' output memory, reused once nobody else holds it (_Buffers)
         self._actions_buffers = _Buffers()
+        # the compiled path's other large outputs, pooled the same way (page faults otherwise
+        # cost more than the passes that fill them), and its slots, which nobody else sees
+        self._rel_buffers, self._index_buffers, self._one_hot_buffers = (
+            _Buffers(),
+            _Buffers(),
+            _Buffers(),
+        )
+        self._slots: Tensor | None = None
         self._ready = False
         self._build_spaces()
 
@@ -370,22 +382,27 @@ class FlockingEnv:
         if table is None:
             table = torch.cat((prev.reshape(E * N, n_a), prev.new_zeros(1, n_a)))
         out = self._actions_buffers.take((E * N * K, n_a), table)
-        if w.compiled:  # one pass of flocking.kernels.neighbourhood fills every slot
+        if w.compiled:  # one pass of flocking.kernels.neighbourhood fills the slots
             mask = torch.empty(E, N, K, dtype=torch.bool)
-            index = torch.empty(E, N, K, dtype=torch.long)
-            rel = torch.empty(E, N, K, 4, dtype=w.positions.dtype)
-            acts = out.view(E, N, K, n_a)
+            # views, not the pooled tensors: a caller holding one raises the storage's use count,
+            # which is what tells the pool the memory is taken (see _Buffers)
+            index = self._index_buffers.take((E, N, K), torch.empty(0, dtype=torch.long)).view(
+                E, N, K
+            )
+            rel = self._rel_buffers.take((E, N, K, 4), w.positions).view(E, N, K, 4)
+            if self._slots is None or self._slots.shape != (E, N, K):
+                self._slots = torch.empty(E, N, K, dtype=torch.long)
+            slot = self._slots
             kernels.neighbourhood(
                 w.positions.contiguous().numpy(),
                 w.velocities.contiguous().numpy(),
                 dist.contiguous().numpy(),
                 nbrs.contiguous().numpy(),
-                table.contiguous().numpy(),
                 blank,
                 mask.numpy(),
                 index.numpy(),
+                slot.numpy(),
                 rel.numpy(),
-                acts.numpy(),
             )
         else:
             mask, slot, index = self._neighbour_slots(dist, nbrs, blank)  # temporaries freed
@@ -393,7 +410,8 @@ class FlockingEnv:
             rows = torch.cat((own.view(E * N, 4), own.new_zeros(1, 4)))
             rel = rows.index_select(0, slot.view(-1)).view(E, N, K, 4)  # (p_j, v_j), fresh
             rel.sub_(own.unsqueeze(2)).masked_fill_(~mask.unsqueeze(-1), 0.0)  # (p_ji, v_ji)
-            acts = torch.index_select(table, 0, slot.view(-1), out=out).view(E, N, K, n_a)
+        # the actions: one gather (as fast as memory allows: the bulk of a Gibbs observation)
+        acts = torch.index_select(table, 0, slot.view(-1), out=out).view(E, N, K, n_a)
         return {
             "ego": ego,
             "neighbours": rel,
@@ -439,15 +457,10 @@ class FlockingEnv:
                 raise ValueError("actions contain NaN or infinite values")
             b = self.config.action_bound
             return actions.to(self.device, torch.float32).clamp(-b, b)
-        if tuple(actions.shape) != (E, N):
-            raise ValueError(
-                f"actions must have shape {(E, N)} (action indices), got {tuple(actions.shape)}"
-            )
-        if actions.is_floating_point() or actions.is_complex() or actions.dtype == torch.bool:
-            raise ValueError(f"Gibbs actions must be integer indices, got {actions.dtype}")
+        self._check_indices(actions)
         idx = actions.to(self.device, torch.long)
         if bool(((idx < 0) | (idx >= self.n_actions)).any()):
-            raise ValueError(f"Gibbs action indices must be in [0, {self.n_actions})")
+            raise ValueError(self._INDEX_RANGE.format(self.n_actions))
         n_disc = self._discrete_table.shape[0]
         w = self.world
         disc = self._discrete_table[idx.clamp_max(n_disc - 1)]
@@ -455,6 +468,38 @@ class FlockingEnv:
         match = w.target_vel.unsqueeze(1) - w.velocities
         sel = idx.unsqueeze(-1)
         return torch.where(sel < n_disc, disc, torch.where(sel == n_disc, brake, match))
+
+    _INDEX_RANGE = "Gibbs action indices must be in [0, {})"
+
+    def _check_indices(self, actions: Tensor) -> None:
+        E, N = self.n_envs, self.config.n_agents
+        if tuple(actions.shape) != (E, N):
+            raise ValueError(
+                f"actions must have shape {(E, N)} (action indices), got {tuple(actions.shape)}"
+            )
+        if actions.is_floating_point() or actions.is_complex() or actions.dtype == torch.bool:
+            raise ValueError(f"Gibbs actions must be integer indices, got {actions.dtype}")
+
+    def _discrete_compiled(self, actions: Tensor) -> tuple[Tensor, Tensor]:
+        """`_accelerations` of discrete actions and the one-hot table `step` builds from them
+        (rows e·N + i, then the zero row), by one pass of `flocking.kernels.discrete_actions`."""
+        self._check_indices(actions)
+        E, N, w = self.n_envs, self.config.n_agents, self.world
+        table = self._discrete_table
+        acc = torch.empty(E, N, 2, dtype=torch.promote_types(table.dtype, w.velocities.dtype))
+        one_hot = self._one_hot_buffers.take((E * N + 1, self.n_actions), acc)
+        one_hot = one_hot.view(one_hot.shape)  # held as A_j: a view, so the pool sees it taken
+        ok = kernels.discrete_actions(
+            actions.to(torch.long).contiguous().numpy(),
+            table.contiguous().numpy(),
+            w.velocities.contiguous().numpy(),
+            w.target_vel.contiguous().numpy(),
+            acc.numpy(),
+            one_hot.numpy(),
+        )
+        if not ok:
+            raise ValueError(self._INDEX_RANGE.format(self.n_actions))
+        return acc, one_hot
 
     def _check_distributions(self, dists: Tensor, actions: Tensor) -> Tensor:
         shape = (self.n_envs, self.config.n_agents, self.n_actions)
@@ -548,9 +593,15 @@ class FlockingEnv:
         if not self._ready:
             raise RuntimeError("call reset() before step()")
         actions = self._as_actions(actions)
-        acc = self._accelerations(actions)
         next_table = None
-        if self.discrete:
+        if self.discrete and action_distributions is None and self.world.compiled:
+            acc, next_table = self._discrete_compiled(actions)  # the same, in one pass
+            next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
+        else:
+            acc = self._accelerations(actions)
+        if next_table is not None:
+            pass
+        elif self.discrete:
             if action_distributions is None:  # the taken actions' one-hots, in float, built
                 # in the observation's gather table (a zero row below), which keeps them
                 idx = actions.to(self.device, torch.long).reshape(-1, 1)

@@ -470,18 +470,17 @@ def simple_potentials(p, target, dist, lidar, desired, tolerance, to_target, spa
 
 
 @_jit
-def neighbourhood(p, v, dist, neighbours, table, blank, mask, index, rel, acts):
+def neighbourhood(p, v, dist, neighbours, blank, mask, index, slot, rel):
     """The neighbour slots of `FlockingEnv._observe` (``observations="neighbourhood"``), filled.
 
     For robot i of environment e, the K = ``mask.shape[2]`` nearest j ∈ N_i (``neighbours``
     [E, N, N] bool, by ``dist`` [E, N, N]; ties to the lower index, as a sort of (d_ij, j)) take the
-    slots in order: ``mask`` True, ``index`` j, ``rel`` (p_j − p_i, v_j − v_i), ``acts`` the row
-    e·N + j of ``table`` [E·N + 1, |A|]; the slots left get False, −1, zeros and the row
-    ``blank`` (= E·N, the zero row).
+    slots in order: ``mask`` True, ``index`` j, ``slot`` the flat row e·N + j, ``rel``
+    (p_j − p_i, v_j − v_i); the slots left get False, −1, ``blank`` (the zero row E·N of the
+    actions table, which the caller gathers with one ``index_select``) and zeros.
     """
     E, N = p.shape[0], p.shape[1]
     K = mask.shape[2]
-    A = table.shape[1]
     near_d = np.empty(N, dist.dtype)
     near_j = np.empty(N, np.int64)
     for e in range(E):
@@ -503,19 +502,17 @@ def neighbourhood(p, v, dist, neighbours, table, blank, mask, index, rel, acts):
                     j = near_j[k]
                     mask[e, i, k] = True
                     index[e, i, k] = j
+                    slot[e, i, k] = e * N + j
                     rel[e, i, k, 0] = p[e, j, 0] - p[e, i, 0]
                     rel[e, i, k, 1] = p[e, j, 1] - p[e, i, 1]
                     rel[e, i, k, 2] = v[e, j, 0] - v[e, i, 0]
                     rel[e, i, k, 3] = v[e, j, 1] - v[e, i, 1]
-                    row = e * N + j
                 else:
                     mask[e, i, k] = False
                     index[e, i, k] = -1
+                    slot[e, i, k] = blank
                     for c in range(4):
                         rel[e, i, k, c] = 0.0  # stored in rel's dtype: exactly 0
-                    row = blank
-                for c in range(A):
-                    acts[e, i, k, c] = table[row, c]
 
 
 @_jit
@@ -549,3 +546,83 @@ def pairwise_means(p, v, neighbours, c_p1, minus_c_p2, d_r, c_v, tiny, psi_d, ps
             n = max(count, 1)
             psi_d[e, i] = sd / n
             psi_v[e, i] = sv / n
+
+
+@_jit
+def unary_terms(p, v, target, target_v, a, lidar, cos_k, sin_k, c, out):
+    """`flocking.energies._unary_terms` in one pass: ``out[0..4]`` = ψ_t, ψ_k, ψ_c, ψ_o, ψ_b [E, N].
+
+    ``c`` holds, in the state's dtype: c_t1, c_t2, c_k, c_c, c_o1, −c_o2, d_or, c_b, tiny, the
+    LIDAR range and the ray start. As the tensor code: ψ_t = c_t1·(|p_i − p_c| − c_t2);
+    ψ_k = c_k·|v_i − v_c|²; ψ_c = c_c·|a_i|²; with d_oi the shortest reading (its first ray k* on
+    ties, as ``min`` picks it): ψ_o = c_o1·expm1(−c_o2·min(0, d_oi − d_or))² and, with
+    p_oi = (d_oi + s)·e_k*, ψ_b = c_b·max(0, v_i·p_oi / max(|p_oi|², tiny)) where d_oi < range,
+    else 0. ``cos_k``, ``sin_k`` [L] are cos and sin of the ray angles.
+    """
+    E, N = p.shape[0], p.shape[1]
+    L = lidar.shape[2]
+    c_t1, c_t2, c_k, c_cc, c_o1, minus_c_o2, d_or, c_b, tiny, reach_max, ray_start = (
+        c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10],
+    )  # fmt: skip
+    zero = c_t1 - c_t1
+    for e in range(E):
+        for i in range(N):
+            dx = p[e, i, 0] - target[e, 0]
+            dy = p[e, i, 1] - target[e, 1]
+            out[0, e, i] = c_t1 * (np.sqrt(dx * dx + dy * dy) - c_t2)
+            ex = v[e, i, 0] - target_v[e, 0]
+            ey = v[e, i, 1] - target_v[e, 1]
+            out[1, e, i] = c_k * (ex * ex + ey * ey)
+            out[2, e, i] = c_cc * (a[e, i, 0] * a[e, i, 0] + a[e, i, 1] * a[e, i, 1])
+            best = lidar[e, i, 0]
+            ray = 0
+            for k in range(1, L):
+                if lidar[e, i, k] < best:
+                    best = lidar[e, i, k]
+                    ray = k
+            well = np.expm1(minus_c_o2 * min(best - d_or, zero))
+            out[3, e, i] = c_o1 * well * well
+            psi_b = zero
+            if best < reach_max:
+                reach = best + ray_start
+                ox = cos_k[ray] * reach
+                oy = sin_k[ray] * reach
+                closing = (v[e, i, 0] * ox + v[e, i, 1] * oy) / max(ox * ox + oy * oy, tiny)
+                psi_b = c_b * max(closing, zero)
+            out[4, e, i] = psi_b
+
+
+@_jit
+def discrete_actions(idx, table, v, target_v, acc, one_hot):
+    """`FlockingEnv`'s discrete actions: accelerations and the one-hot rows, in one pass.
+
+    ``idx`` [E, N] are action indices into A_i = A_i,d ∪ A_i,c: below m·l (``table`` [m·l, 2])
+    the acceleration M_q·e_k; m·l brakes (a = −v_i); m·l + 1 matches the target (a = v_c − v_i).
+    ``acc`` [E, N, 2] receives them; ``one_hot`` [E·N + 1, |A|] the rows e·N + i = the one-hot of
+    the action taken, and the last row zeros (the observation's empty slot). Returns False, with
+    nothing promised about the outputs, when an index lies outside [0, |A|).
+    """
+    E, N = idx.shape[0], idx.shape[1]
+    n_disc = table.shape[0]
+    A = one_hot.shape[1]
+    for c in range(A):
+        one_hot[E * N, c] = 0.0
+    for e in range(E):
+        for i in range(N):
+            q = idx[e, i]
+            if q < 0 or q >= A:
+                return False
+            if q < n_disc:
+                acc[e, i, 0] = table[q, 0]
+                acc[e, i, 1] = table[q, 1]
+            elif q == n_disc:
+                acc[e, i, 0] = -v[e, i, 0]
+                acc[e, i, 1] = -v[e, i, 1]
+            else:
+                acc[e, i, 0] = target_v[e, 0] - v[e, i, 0]
+                acc[e, i, 1] = target_v[e, 1] - v[e, i, 1]
+            row = e * N + i
+            for c in range(A):
+                one_hot[row, c] = 0.0
+            one_hot[row, q] = 1.0
+    return True

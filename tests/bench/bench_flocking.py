@@ -19,8 +19,12 @@ Rates are agent-steps per second of the stepping thread's CPU time (``time.threa
 one torch thread ours and VMAS both compute in the main thread), so that other processes on a
 shared machine count less; the wall-clock rate is kept beside it in the JSON (``wall_rate``).
 
-Issue 12 adds, in the same run: the fused world step against the plain one it replaces
-(``World.fused``), the simple scheme against the Gibbs scheme at 8192 environments (time per step
+"Ours" is FlockingEnv as it comes: on CPU its hot loops run as Numba kernels (flocking/kernels.py,
+``World.compiled``; the kernels compile once per process, in the warm-up step, or load from
+Numba's on-disk cache). Numba's and torch's threads are both one here.
+
+Issue 12 adds, in the same run: the kernels against the fused torch step they replace and the
+fused step against the plain one (``World.compiled``, ``World.fused``), the simple scheme against the Gibbs scheme at 8192 environments (time per step
 and peak resident set), where each step's time goes (world, LIDAR, distances, rewards,
 observation; thread CPU time, so other processes on the machine count less), and the issue's
 table in its own form, written to ``runs/bench/flocking_issue12.json`` (``bench_zz_issue12.py``
@@ -46,9 +50,11 @@ SIZES = [(10, 10), (30, 50)]
 N_ENVS = [1, 64, 1024, 4096]
 MAX_STEPS = 40
 BUDGET_S = 6.0
-# ours: FlockingEnv(reward="simple"), fused world step (the default); ours-plain: the same with the
-# plain world step (World.fused = False); gibbs: FlockingEnv(reward="gibbs"), discrete actions.
-OURS = ("ours", "ours-plain", "gibbs")
+# ours: FlockingEnv(reward="simple") as it comes (on CPU: the Numba kernels, World.compiled);
+# ours-torch: the same on the torch code (World.compiled = False: the fused world step);
+# ours-plain: the torch code with the plain world step (World.fused = False too);
+# gibbs: FlockingEnv(reward="gibbs"), discrete actions, as it comes.
+OURS = ("ours", "ours-torch", "ours-plain", "gibbs")
 GIBBS_ENVS = 8192  # issue 12's simple-vs-Gibbs point (10 robots, 10 obstacles)
 ISSUE_12_JSON = "runs/bench/flocking_issue12.json"
 
@@ -93,6 +99,7 @@ def child(
         cfg = FlockingConfig(n_agents=n_agents, n_obstacles=n_obstacles)
         scheme = "gibbs" if impl == "gibbs" else "simple"
         env = FlockingEnv(cfg, n_envs=n_envs, reward=scheme, seed=0)
+        env.world.compiled = env.world.compiled and impl not in ("ours-torch", "ours-plain")
         env.world.fused = impl != "ours-plain"
         env.reset()
         substeps = cfg.substeps
@@ -205,12 +212,15 @@ def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
 
 
 def compare_child(n_agents: int, n_obstacles: int, n_envs: int, threads: int) -> None:
-    """What issue 12's fused step and one-cast LIDAR bought, timed interleaved in one process.
+    """What issue 12's step changes bought, timed interleaved in one process.
 
-    Two environments from the same seed, one with the fused world step and one with the plain,
-    take the same random actions in alternation (their states stay bit-equal); each step is
-    timed in thread CPU time, best of several rounds. The LIDAR is timed the same way at the
-    state reached: one cast over robots and obstacles against two casts and their minimum.
+    Three environments from the same seed take the same random actions in alternation: on the
+    Numba kernels (the default on CPU), on the fused torch world step, and on the plain torch
+    step; each step is timed in thread CPU time, best of several rounds. (The torch paths stay
+    bit-equal; the kernel's float32 state differs by rounding and drifts apart over the steps,
+    which changes only which contacts happen.) The LIDAR is timed the same way at the state
+    reached: the compiled cast, one torch cast over robots and obstacles, and two torch casts
+    and their minimum.
     """
     import torch
 
@@ -219,37 +229,42 @@ def compare_child(n_agents: int, n_obstacles: int, n_envs: int, threads: int) ->
 
     torch.set_num_threads(threads)
     cfg = FlockingConfig(n_agents=n_agents, n_obstacles=n_obstacles)
+    paths = {"kernel": (True, True), "fused": (False, True), "plain": (False, False)}
     envs = {}
-    for fused in (True, False):
-        envs[fused] = FlockingEnv(cfg, n_envs=n_envs, reward="simple", seed=0)
-        envs[fused].world.fused = fused
-        envs[fused].reset()
+    for name, (compiled, fused) in paths.items():
+        envs[name] = FlockingEnv(cfg, n_envs=n_envs, reward="simple", seed=0)
+        envs[name].world.compiled = compiled
+        envs[name].world.fused = fused
+        envs[name].reset()
     g = torch.Generator().manual_seed(0)
     steps = max(4, min(40, 40_000 // n_envs))
-    best = {True: float("inf"), False: float("inf")}
+    best = dict.fromkeys(paths, float("inf"))
     for _ in range(3):
         acts = [torch.rand(n_envs, n_agents, 2, generator=g) * 6 - 3 for _ in range(steps)]
-        spent = {True: 0.0, False: 0.0}
+        spent = dict.fromkeys(paths, 0.0)
         for a in acts:
-            for fused, env in envs.items():
+            for name, env in envs.items():
                 t0 = time.thread_time()
                 env.step(a)
-                spent[fused] += time.thread_time() - t0
-        best = {f: min(best[f], spent[f] / steps) for f in best}
-    w = envs[True].world
-    dirs = envs[True]._ray_directions
+                spent[name] += time.thread_time() - t0
+        best = {k: min(best[k], spent[k] / steps) for k in best}
+    w = envs["fused"].world
+    dirs = envs["fused"]._ray_directions
     r, R, rng = cfg.agent_radius, cfg.obstacle_radius, cfg.lidar_range
 
+    def compiled():
+        _lidar(w.positions, w.obstacles, R, dirs, rng, r, r, True)
+
     def one():
-        _lidar(w.positions, w.obstacles, R, dirs, rng, r, r)
+        _lidar(w.positions, w.obstacles, R, dirs, rng, r, r, False)
 
     def two():
-        obstacles = _cast(w.positions, w.obstacles, R, dirs, rng, r, False)
-        torch.minimum(obstacles, _cast(w.positions, w.positions, r, dirs, rng, r, True))
+        obstacles = _cast(w.positions, w.obstacles, R, dirs, rng, r, False, False)
+        torch.minimum(obstacles, _cast(w.positions, w.positions, r, dirs, rng, r, True, False))
 
     lidar = {}
     reps = max(3, min(50, 20_000 // n_envs))
-    for name, fn in (("one", one), ("two", two)) * 2:
+    for name, fn in (("compiled", compiled), ("one", one), ("two", two)) * 2:
         fn()
         t0 = time.thread_time()
         for _ in range(reps):
@@ -258,8 +273,10 @@ def compare_child(n_agents: int, n_obstacles: int, n_envs: int, threads: int) ->
     print(
         json.dumps(
             {
-                "fused_ms": 1e3 * best[True],
-                "plain_ms": 1e3 * best[False],
+                "kernel_ms": 1e3 * best["kernel"],
+                "fused_ms": 1e3 * best["fused"],
+                "plain_ms": 1e3 * best["plain"],
+                "lidar_compiled_ms": 1e3 * lidar["compiled"],
                 "lidar_one_ms": 1e3 * lidar["one"],
                 "lidar_two_ms": 1e3 * lidar["two"],
             }
@@ -336,7 +353,9 @@ def issue_12_rows(pts: dict, plain: dict, gibbs: dict | None) -> list[dict]:
         }
         if (n, o, e) in plain:
             c = plain[n, o, e]
+            row["kernel_step_speedup"] = round(c["fused_ms"] / c["kernel_ms"], 2)
             row["fused_step_speedup"] = round(c["plain_ms"] / c["fused_ms"], 2)
+            row["compiled_lidar_speedup"] = round(c["lidar_one_ms"] / c["lidar_compiled_ms"], 2)
             row["one_cast_lidar_speedup"] = round(c["lidar_two_ms"] / c["lidar_one_ms"], 2)
         rows.append(row)
     if gibbs is not None:
@@ -450,15 +469,19 @@ def main() -> None:
 
     print(
         "\nWhat issue 12's changes bought, timed interleaved in one process (ms of thread CPU):"
-        "\n  env step with World.fused True / False; LIDAR as one cast / two casts and a minimum"
+        "\n  env step on the Numba kernels / the fused torch step / the plain torch step;"
+        "\n  LIDAR as the compiled cast / one torch cast / two torch casts and a minimum"
     )
     plain: dict = {}
     for key in sorted(k for k in pts if k[2] > 1 and k in profiled | {(10, 10, 64), (30, 50, 64)}):
         c = plain[key] = run_compare(*key, args.threads)
         print(
-            f"  {key[0]:>3}/{key[1]:<3} {key[2]:>5} envs: step {c['fused_ms']:8.2f} vs "
-            f"{c['plain_ms']:8.2f} -> {c['plain_ms'] / c['fused_ms']:.2f}x   LIDAR "
-            f"{c['lidar_one_ms']:7.2f} vs {c['lidar_two_ms']:7.2f} -> "
+            f"  {key[0]:>3}/{key[1]:<3} {key[2]:>5} envs: step {c['kernel_ms']:7.2f} / "
+            f"{c['fused_ms']:7.2f} / {c['plain_ms']:7.2f} -> kernels "
+            f"{c['fused_ms'] / c['kernel_ms']:.2f}x, fused {c['plain_ms'] / c['fused_ms']:.2f}x"
+            f"   LIDAR {c['lidar_compiled_ms']:6.2f} / {c['lidar_one_ms']:6.2f} / "
+            f"{c['lidar_two_ms']:6.2f} -> compiled "
+            f"{c['lidar_one_ms'] / c['lidar_compiled_ms']:.2f}x, one cast "
             f"{c['lidar_two_ms'] / c['lidar_one_ms']:.2f}x",
             flush=True,
         )

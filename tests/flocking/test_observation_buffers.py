@@ -149,3 +149,32 @@ def test_the_pool_never_holds_more_than_its_size(size):
     held = [pool.take((4, 3), like).view(12) for _ in range(6)]  # all held: a new one each time
     assert len({h.data_ptr() for h in held}) == 6
     assert len(pool._pool) == size
+
+
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "torch"])
+def test_every_pooled_output_of_a_kept_observation_keeps_its_values(compiled):
+    """The compiled path pools the neighbour offsets and indices and the one-hot table too: kept
+    observations keep every value, and dropped ones are reused without changing later ones."""
+    env = gibbs_env()
+    env.world.compiled = compiled
+    twin = gibbs_env()  # the torch path, never reusing: the values each step must have
+    twin.world.compiled = False
+    for e in (env, twin):
+        e.reset()
+    g = torch.Generator().manual_seed(1)
+    kept = []
+    for t in range(10):
+        a = actions(env, g)
+        obs, *_ = env.step(a)  # one-hot actions: the pooled table is A_j next step
+        want, *_ = twin.step(a)
+        for key in want:
+            torch.testing.assert_close(obs[key], want[key], rtol=0, atol=1e-4, msg=key)
+        if t % 2 == 0:
+            kept.append(({k: obs[k] for k in ("neighbours", "neighbour_index")}, want))
+        for name in ("positions", "velocities", "target_pos", "target_vel"):
+            setattr(twin.world, name, getattr(env.world, name).clone())
+        del obs
+    assert any(bool(w["neighbour_mask"].any()) for _, w in kept)
+    for held, want in kept:
+        torch.testing.assert_close(held["neighbours"], want["neighbours"], rtol=0, atol=1e-4)
+        assert torch.equal(held["neighbour_index"], want["neighbour_index"])
