@@ -27,7 +27,10 @@ Conventions, where the report is silent:
 - **Tensors.** Everything is batched over environments and robots: positions, velocities and actions
   are ``[n_envs, n_agents, 2]``, neighbour masks ``[n_envs, n_agents, n_agents]`` (bool, ``[e, i, j]``
   true iff ``j in N_i``, never ``i = i``), LIDAR ``[n_envs, n_agents, n_rays]``. Results keep the
-  input's dtype and device; nothing loops over robots or environments.
+  input's dtype and device; nothing loops over robots or environments in Python. On CPU,
+  `local_energy_terms` (the Gibbs reward's call) computes the same terms in two compiled passes
+  (`flocking.kernels.unary_terms`, `flocking.kernels.pairwise_means`; ``compiled=False`` gives the
+  tensor code here, which tests/flocking/test_kernels.py compares them with).
 - **Empty neighbourhoods.** A robot with ``N_i`` empty has no pairwise term: its share of Ê_p and of
   its local reward is 0, not 0/0. ``E_p`` of a graph with no edges is 0 (an empty sum).
 - **Coincident robots** (``p_ji = 0``) have no direction, so ``psi_v = 0`` there, and likewise ``psi_b``.

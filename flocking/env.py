@@ -353,6 +353,7 @@ class FlockingEnv:
             dist,
             nbrs,
             collided,
+            w.compiled,
         )
 
     def _observe(self, dist: Tensor, nbrs: Tensor) -> Observation:

@@ -76,6 +76,7 @@ class RewardInputs:
     distances                 [E, N, N]         d_ij,t = |p_i,t − p_j,t| (0 on the diagonal)
     neighbours                [E, N, N] bool    j ∈ N_i (|p_i − p_j| < d_in, j ≠ i)
     collided                  [E, N] bool       contact this step (flocking.world)
+    compiled                  bool or None      kernels or tensor code (None: kernels on CPU)
     ========================= ================= =============================================
     """
 
@@ -88,6 +89,9 @@ class RewardInputs:
     distances: Tensor
     neighbours: Tensor
     collided: Tensor
+    # True / False: compute with the compiled kernels (flocking.kernels) / the tensor code; None:
+    # the kernels wherever they can run. FlockingEnv passes its world's ``compiled``.
+    compiled: bool | None = None
 
 
 class RewardScheme(ABC):
@@ -152,15 +156,12 @@ class SimpleReward(RewardScheme):
         super().__init__(config)
         self._prev_target_dist: Tensor | None = None
         self._prev_spacing: Tensor | None = None
-        # True / False: the compiled kernel / the tensor code for the potentials; None: the kernel
-        # wherever it can run (CPU tensors of one dtype, no autograd).
-        self.compiled: bool | None = None
 
     def _potentials(self, inputs: RewardInputs) -> tuple[Tensor, Tensor, Tensor]:
         """(|p_i − p_c|, Σ_{j≠i} (d_ij − d_r)², #{l : |o_il| < tol}), each ``[E, N]``.
 
         On CPU one compiled pass (`flocking.kernels.simple_potentials`, tested equal to the
-        tensor code below, which runs elsewhere and when ``compiled`` is False).
+        tensor code below, which runs elsewhere and when ``inputs.compiled`` is False).
         """
         cfg = self.config
         p, target, d, lidar = (
@@ -169,7 +170,7 @@ class SimpleReward(RewardScheme):
             inputs.distances,
             inputs.lidar,
         )
-        compiled = self.compiled
+        compiled = inputs.compiled
         if compiled is None:
             same = {t.dtype for t in (p, target, d, lidar)} == {p.dtype}
             grads = any(t.requires_grad for t in (p, target, d, lidar))
@@ -305,7 +306,7 @@ class GibbsReward(RewardScheme):
             ),
             ray_start=cfg.agent_radius if cfg.lidar_from_surface else 0.0,
         )
-        terms = local_energy_terms(energy_inputs, self.coefficients)
+        terms = local_energy_terms(energy_inputs, self.coefficients, inputs.compiled)
         if self.tracking_floor:
             terms["psi_t"] = terms["psi_t"].clamp_min(0.0)
         if self.contact_energy:

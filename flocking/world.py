@@ -243,10 +243,32 @@ class World:
         # (`_run_substeps` + `_move_target`), kept as the reference it is tested equal to.
         self.fused = True
         self._packed_constants: tuple[Tensor, Tensor, Tensor, Tensor] | None = None
-        # True: the whole step in one Numba-compiled kernel (`flocking.kernels.world_step`, the same
-        # arithmetic as the fused step in loops; CPU only). The default wherever it can run.
-        self.compiled = self.device.type == "cpu" and kernels.available()
+        # the compiled kernels wherever they can run (see the `compiled` property)
+        self._compiled = self.device.type == "cpu" and kernels.available()
         self._kernel_constants: np.ndarray | None = None
+
+    @property
+    def compiled(self) -> bool:
+        """True: the step runs as one Numba-compiled kernel (`flocking.kernels.world_step`, the
+        fused step's arithmetic in loops), and a `FlockingEnv` on this world uses the other
+        kernels too. The default on CPU; False elsewhere (CUDA), where only the torch step runs.
+        Setting it True where the kernels cannot run is refused at once, naming why."""
+        return self._compiled
+
+    @compiled.setter
+    def compiled(self, value: bool) -> None:
+        value = bool(value)
+        if value and self.device.type != "cpu":
+            raise ValueError(
+                f"World.compiled runs on CPU only; this world is on {self.device} "
+                "(the torch step runs there)"
+            )
+        if value and not kernels.available():
+            raise RuntimeError(
+                "World.compiled needs Numba (a dependency of gibbs-marl) and GIBBS_MARL_NO_NUMBA "
+                "unset; the torch step runs without it"
+            )
+        self._compiled = value
 
     # ------------------------------------------------------------------ spawning
     def _uniform(self, shape: tuple[int, ...], box_x, box_y, radius: float) -> Tensor:
@@ -786,15 +808,9 @@ class World:
         budget; when a robot leaves it, the step is redone from the start over every pair. It
         writes into copies of the state, so tensors handed out earlier keep their values.
         """
-        if self.device.type != "cpu":
-            raise ValueError(
-                f"World.compiled runs on CPU only; this world is on {self.device} "
-                "(set compiled = False to use the torch step there)"
-            )
-        if not kernels.available():
+        if not kernels.available():  # switched off since `compiled` was set
             raise RuntimeError(
-                "World.compiled needs Numba (a dependency of gibbs-marl) and GIBBS_MARL_NO_NUMBA "
-                "unset; set compiled = False to use the torch step"
+                "World.compiled needs Numba and GIBBS_MARL_NO_NUMBA unset; set compiled = False"
             )
         cfg = self.config
         E, N = self.n_envs, cfg.n_agents

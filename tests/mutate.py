@@ -71,10 +71,20 @@ TESTS: dict[str, tuple[str, ...]] = {
     "rl/tabular_policies.py": ("tests/rl/test_rl_policy_gradient.py",),
     "rl/ppo.py": ("tests/rl/test_ppo.py", "tests/rl/test_ppo_box_pushing.py"),
     # flocking: the world and its contact solver, sensors, energies, rewards, metrics
-    "flocking/world.py": ("tests/flocking/test_world.py", "tests/flocking/test_fused.py"),
-    "flocking/sensors.py": ("tests/flocking/test_sensors.py",),
-    "flocking/energies.py": ("tests/flocking/test_energies.py", "tests/flocking/test_rewards.py"),
-    "flocking/rewards.py": ("tests/flocking/test_rewards.py",),
+    # (on CPU the kernels of flocking/kernels.py run by default; test_kernels.py compares them
+    # with the torch code of these modules, which is what a mutant of that code changes)
+    "flocking/world.py": (
+        "tests/flocking/test_world.py",
+        "tests/flocking/test_fused.py",
+        "tests/flocking/test_kernels.py",
+    ),
+    "flocking/sensors.py": ("tests/flocking/test_sensors.py", "tests/flocking/test_kernels.py"),
+    "flocking/energies.py": (
+        "tests/flocking/test_energies.py",
+        "tests/flocking/test_rewards.py",
+        "tests/flocking/test_kernels.py",
+    ),
+    "flocking/rewards.py": ("tests/flocking/test_rewards.py", "tests/flocking/test_kernels.py"),
     "flocking/metrics.py": ("tests/flocking/test_metrics.py",),
 }
 

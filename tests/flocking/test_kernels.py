@@ -10,6 +10,7 @@ walls and the budget fallback, and the sensors, distances and rewards meet their
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -210,14 +211,29 @@ def test_the_kernel_holds_a_corner_crush_and_a_crowd_in_the_obstacles():
 
 
 def test_compiled_without_numba_is_refused_by_name(monkeypatch):
+    on = World(FlockingConfig(n_agents=2, n_obstacles=0), 1)
     monkeypatch.setenv("GIBBS_MARL_NO_NUMBA", "1")
     assert not kernels.available()
     w = World(FlockingConfig(n_agents=2, n_obstacles=0), 1)
     assert w.compiled is False  # the torch step where the kernels cannot run
     w.step(torch.zeros(1, 2, 2))
-    w.compiled = True
     with pytest.raises(RuntimeError, match="World.compiled needs Numba"):
-        w.step(torch.zeros(1, 2, 2))
+        w.compiled = True
+    assert w.compiled is False
+    with pytest.raises(RuntimeError, match="World.compiled needs Numba"):
+        on.step(torch.zeros(1, 2, 2))  # switched off after it was set: refused, not ignored
+    env = FlockingEnv(FlockingConfig(n_agents=3, n_obstacles=1), 2, seed=0)
+    assert env.world.compiled is False
+    env.reset()
+    env.step(torch.zeros(2, 3, 2))  # the whole env on the torch code
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_compiled_on_cuda_is_refused_by_name():
+    w = World(FlockingConfig(n_agents=2, n_obstacles=0), 1, device="cuda")
+    assert w.compiled is False
+    with pytest.raises(ValueError, match="CPU only"):
+        w.compiled = True
 
 
 # ---------------------------------------------------------------- LIDAR
@@ -273,8 +289,6 @@ def test_simple_reward_kernel_equals_its_tensor_code():
     env.reset()
     g = torch.Generator().manual_seed(0)
     schemes = {c: SimpleReward(cfg) for c in (True, False)}
-    for c, scheme in schemes.items():
-        scheme.compiled = c
     for step in range(12):
         obs, _, _, _, info = env.step(torch.rand(8, 7, 2, generator=g) * 6 - 3)
         lidar = env._lidar.clone()
@@ -291,15 +305,17 @@ def test_simple_reward_kernel_equals_its_tensor_code():
             nbrs,
             info["collisions"],
         )
+        with_ = {c: dataclasses.replace(inputs, compiled=c) for c in (True, False)}
         if step == 0:
-            for scheme in schemes.values():
-                scheme.reset(inputs)
+            for c, scheme in schemes.items():
+                scheme.reset(with_[c])
             continue
-        pk, pt = schemes[True]._potentials(inputs), schemes[False]._potentials(inputs)
+        pk = schemes[True]._potentials(with_[True])
+        pt = schemes[False]._potentials(with_[False])
         for x, y in zip(pk, pt, strict=True):
             assert x.dtype == y.dtype
             torch.testing.assert_close(x, y, rtol=1e-6, atol=1e-6)  # sums of up to 1e3: ulps
-        (rk, tk), (rt, tt) = schemes[True](inputs), schemes[False](inputs)
+        (rk, tk), (rt, tt) = schemes[True](with_[True]), schemes[False](with_[False])
         # R^d is a difference of such sums: a few of their ulps
         torch.testing.assert_close(rk, rt, rtol=0, atol=1e-4)
         for name in tt:
@@ -372,3 +388,32 @@ def test_the_compiled_gibbs_env_steps_like_the_torch_env():
         torch.testing.assert_close(rk, rt, rtol=1e-4, atol=1e-5)
         for name in STATE:  # start the next step from one state
             setattr(envs[False].world, name, getattr(envs[True].world, name).clone())
+
+
+@pytest.mark.parametrize("reward", ["simple", "gibbs"])
+def test_an_env_on_a_world_with_compiled_off_calls_no_kernel(monkeypatch, reward):
+    """``world.compiled`` is the env's one switch: off, the world, LIDAR, distances, rewards and
+    observations all run the torch code (every kernel here raises if called)."""
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a kernel ran")
+
+    env = FlockingEnv(FlockingConfig(n_agents=5, n_obstacles=2), 3, reward=reward, seed=0)
+    env.world.compiled = False
+    for name in kernels.__all__:
+        if name not in ("WORLD_CONSTANTS", "available"):
+            monkeypatch.setattr(kernels, name, refuse)
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    for _ in range(3):
+        if env.discrete:
+            env.step(torch.randint(0, env.n_actions, (3, 5), generator=g))
+        else:
+            env.step(torch.rand(3, 5, 2, generator=g) * 6 - 3)
+    monkeypatch.undo()
+    env.world.compiled = True
+    with pytest.raises(AssertionError, match="a kernel ran"):
+        for name in kernels.__all__:
+            if name not in ("WORLD_CONSTANTS", "available"):
+                monkeypatch.setattr(kernels, name, refuse)
+        env.step(torch.zeros(3, 5, dtype=torch.long) if env.discrete else torch.zeros(3, 5, 2))
