@@ -571,12 +571,7 @@ def local_energy_terms(
     k = GibbsCoefficients() if coefficients is None else coefficients
     if compiled is None and isinstance(inputs, EnergyInputs):
         tensors = [getattr(inputs, f.name) for f in fields(inputs)]
-        tensors = [t for t in tensors if isinstance(t, Tensor) and t.is_floating_point()]
-        compiled = (
-            all(t.device.type == "cpu" and t.dtype == inputs.positions.dtype for t in tensors)
-            and not any(t.requires_grad for t in tensors)
-            and kernels.available()
-        )
+        compiled = kernels.usable(*(t for t in tensors if isinstance(t, Tensor)))
     terms = _unary_terms(inputs, k, bool(compiled))
     positions, velocities, neighbours = inputs.positions, inputs.velocities, inputs.neighbours
     if neighbours is None:

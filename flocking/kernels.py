@@ -38,6 +38,7 @@ import numpy as np
 __all__ = [
     "WORLD_CONSTANTS",
     "available",
+    "usable",
     "lidar_cast",
     "neighbourhood",
     "pair_distances",
@@ -55,6 +56,20 @@ except ImportError:  # pragma: no cover - numba is a dependency; kept for a brok
 def available() -> bool:
     """True when the kernels can run: Numba imports and ``GIBBS_MARL_NO_NUMBA`` is not set."""
     return _nb is not None and os.environ.get("GIBBS_MARL_NO_NUMBA", "") in ("", "0")
+
+
+def usable(*tensors) -> bool:
+    """Whether the kernels can take these tensors: `available`, all on CPU, none needing gradients
+    (a kernel's result has no autograd history), and the floating ones of one dtype (the kernels
+    compute in it). The callers' default when ``compiled`` is None."""
+    if not available():
+        return False
+    floats = {t.dtype for t in tensors if t.is_floating_point()}
+    return (
+        len(floats) <= 1
+        and all(t.device.type == "cpu" for t in tensors)
+        and not any(t.requires_grad for t in tensors)
+    )
 
 
 def _jit(fn):

@@ -172,10 +172,7 @@ class SimpleReward(RewardScheme):
         )
         compiled = inputs.compiled
         if compiled is None:
-            same = {t.dtype for t in (p, target, d, lidar)} == {p.dtype}
-            grads = any(t.requires_grad for t in (p, target, d, lidar))
-            cpu = all(t.device.type == "cpu" for t in (p, target, d, lidar))
-            compiled = same and cpu and not grads and kernels.available()
+            compiled = kernels.usable(p, target, d, lidar)
         if compiled:
             E, N = p.shape[:2]
             to_target, spacing = torch.empty(E, N, dtype=p.dtype), torch.empty(E, N, dtype=p.dtype)

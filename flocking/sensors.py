@@ -133,7 +133,7 @@ def _cast(
     M = centres.shape[1]
     L = directions.shape[0]
     if compiled is None:
-        compiled = origins.device.type == "cpu" and kernels.available()
+        compiled = kernels.usable(origins, centres)
     if compiled:
         return _cast_compiled(
             origins, centres, radius, directions, max_range, ray_start, exclude_self

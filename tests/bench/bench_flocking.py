@@ -154,7 +154,30 @@ def child(
     }
     if parts and impl in OURS:
         out["parts"] = _parts(env, step, n_envs, n_agents)
+        out["memory_floor"] = _memory_floor(env)
     print(json.dumps(out))
+
+
+def _memory_floor(env) -> dict[str, float]:
+    """What one step's observation writes, and how long merely filling that much memory takes.
+
+    The bytes are those of the tensors of one observation; the fill is ``Tensor.fill_`` of a
+    buffer of that size that was written once before (so no page faults), best of 5, thread CPU
+    time: the least any code can spend writing the observation on this machine.
+    """
+    import torch
+
+    obs = env._observe(*env._distances())
+    tensors = obs.values() if isinstance(obs, dict) else [obs]
+    n_bytes = sum(t.numel() * t.element_size() for t in tensors)
+    buffer = torch.empty(n_bytes // 4 + 1)
+    buffer.fill_(1.0)
+    best = float("inf")
+    for _ in range(5):
+        t0 = time.thread_time()
+        buffer.fill_(0.0)
+        best = min(best, time.thread_time() - t0)
+    return {"observation_mb": n_bytes / 1e6, "fill_ms": 1e3 * best}
 
 
 def _parts(env, step, n_envs: int, n_agents: int) -> dict[str, float]:
@@ -376,6 +399,13 @@ def issue_12_rows(pts: dict, plain: dict, gibbs: dict | None) -> list[dict]:
                 "met": bool(t_ratio <= 2.0 and m_ratio <= 1.5),
                 "time_met": bool(t_ratio <= 2.0),
                 "memory_met": bool(m_ratio <= 1.5),
+                "observation_mb": {
+                    k: gibbs[k].get("memory_floor", {}).get("observation_mb")
+                    for k in ("simple", "gibbs")
+                },
+                "observation_fill_ms": {
+                    k: gibbs[k].get("memory_floor", {}).get("fill_ms") for k in ("simple", "gibbs")
+                },
             }
         )
     return rows
@@ -505,6 +535,13 @@ def main() -> None:
         f"  Gibbs / simple: time {gibbs['gibbs']['ms_per_step'] / gibbs['simple']['ms_per_step']:.2f}x"
         f", peak RSS {gibbs['gibbs']['peak_rss_mib'] / gibbs['simple']['peak_rss_mib']:.2f}x"
     )
+    for label in ("simple", "gibbs"):
+        f = gibbs[label].get("memory_floor")
+        if f:
+            print(
+                f"  {label:<6} observation writes {f['observation_mb']:6.1f} MB a step; filling "
+                f"that much memory takes {f['fill_ms']:5.1f} ms here (the floor of the observation)"
+            )
 
     print("\nWhere each step's time goes (ms of thread CPU; each part on a fixed state)")
     for key in sorted(profiled):

@@ -417,3 +417,31 @@ def test_an_env_on_a_world_with_compiled_off_calls_no_kernel(monkeypatch, reward
             if name not in ("WORLD_CONSTANTS", "available"):
                 monkeypatch.setattr(kernels, name, refuse)
         env.step(torch.zeros(3, 5, dtype=torch.long) if env.discrete else torch.zeros(3, 5, 2))
+
+
+def test_tensors_that_need_gradients_take_the_tensor_code():
+    """A kernel's result has no autograd history, so inputs that need gradients (or sit on
+    another device, or mix dtypes) keep the tensor code: gradients flow, values agree."""
+    g = torch.Generator().manual_seed(9)
+    p = (torch.rand(2, 5, 2, generator=g) * 0.6).requires_grad_()
+    obstacles = torch.rand(2, 3, 2, generator=g) * 0.6
+    assert not kernels.usable(p, obstacles)
+    assert not kernels.usable(p.detach(), obstacles.double())
+    assert kernels.usable(p.detach(), obstacles, torch.zeros(2, 5, dtype=torch.bool))
+    dirs = ray_directions(12)
+    reading = _cast(p, obstacles, 0.1, dirs, 0.2, 0.05, False)
+    assert reading.requires_grad
+    torch.testing.assert_close(
+        reading.detach(),
+        _cast(p.detach(), obstacles, 0.1, dirs, 0.2, 0.05, False),
+        atol=1e-5,
+        rtol=0,
+    )
+    v = torch.randn(2, 5, 2, generator=g)
+    near = neighbourhoods(distances(p.detach()), 1.0)
+    lidar = torch.rand(2, 5, 12, generator=g) * 0.2
+    inputs = energies.EnergyInputs(p, v, p[:, 0].detach(), v[:, 0], v, lidar, near)
+    terms = energies.local_energy_terms(inputs)
+    total = sum(t.sum() for t in terms.values())
+    total.backward()
+    assert p.grad is not None and bool(p.grad.abs().sum() > 0)
