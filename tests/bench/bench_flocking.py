@@ -31,6 +31,10 @@ table in its own form, written to ``runs/bench/flocking_issue12.json`` (``bench_
 prints it with the pgm rows). ``--repeat R`` (default 2) keeps each point's best of R runs, for
 ours and VMAS alike.
 
+``--gpu`` is issue 12's CUDA run for a machine with a GPU (not part of ``make bench``): 10 robots /
+10 obstacles at 1024 to 65,536 environments, ours (the torch code; the kernels are CPU-only) and
+VMAS both on CUDA, wall-clock rates, written to ``runs/bench/flocking_gpu.json``.
+
 Each point runs in its own subprocess (clean memory figures; no allocator state carried over),
 timed for a few dozen steps or about ``BUDGET_S`` seconds, whichever comes first, after a warm-up
 step. Throughput on this shared 2-core machine varies by ±20 % between runs.
@@ -57,6 +61,9 @@ BUDGET_S = 6.0
 OURS = ("ours", "ours-torch", "ours-plain", "gibbs")
 GIBBS_ENVS = 8192  # issue 12's simple-vs-Gibbs point (10 robots, 10 obstacles)
 ISSUE_12_JSON = "runs/bench/flocking_issue12.json"
+GPU_JSON = "runs/bench/flocking_gpu.json"
+GPU_ENVS = [1024, 4096, 16384, 65536]  # issue 12's CUDA run (--gpu): 10 robots, 10 obstacles
+DEVICE = "cpu"  # --device: where ours and VMAS run (a CUDA run is timed by the wall clock)
 
 
 def _rss_kb() -> int:
@@ -64,14 +71,24 @@ def _rss_kb() -> int:
         return int(f.read().split()[1]) * (resource.getpagesize() // 1024)
 
 
+def _sync() -> None:
+    """Wait for the GPU's queued work (nothing on CPU), so that wall time counts all of it."""
+    if DEVICE != "cpu":
+        import torch
+
+        torch.cuda.synchronize()
+
+
 def _time_steps(step, budget: float) -> tuple[float, float, int]:
     """(wall seconds, this thread's CPU seconds, steps) after a warm-up step."""
     step()  # warm-up
+    _sync()
     t0, c0 = time.perf_counter(), time.thread_time()
     n = 0
     while n < MAX_STEPS and (n < 2 or time.perf_counter() - t0 < budget):
         step()
         n += 1
+    _sync()
     return time.perf_counter() - t0, time.thread_time() - c0, n
 
 
@@ -92,13 +109,14 @@ def child(
     else:
         import flocking  # noqa: F401
     base = _rss_kb()
-    g = torch.Generator().manual_seed(0)
+    dev = torch.device(DEVICE)
+    g = torch.Generator(device=dev).manual_seed(0)
     if impl in OURS:
         from flocking import FlockingConfig, FlockingEnv
 
         cfg = FlockingConfig(n_agents=n_agents, n_obstacles=n_obstacles)
         scheme = "gibbs" if impl == "gibbs" else "simple"
-        env = FlockingEnv(cfg, n_envs=n_envs, reward=scheme, seed=0)
+        env = FlockingEnv(cfg, n_envs=n_envs, reward=scheme, seed=0, device=dev)
         env.world.compiled = env.world.compiled and impl not in ("ours-torch", "ours-plain")
         env.world.fused = impl != "ours-plain"
         env.reset()
@@ -107,12 +125,14 @@ def child(
         if scheme == "gibbs":  # discrete actions; the env passes their one-hots on as A_j
 
             def step():
-                env.step(torch.randint(0, env.n_actions, (n_envs, n_agents), generator=g))
+                env.step(
+                    torch.randint(0, env.n_actions, (n_envs, n_agents), generator=g, device=dev)
+                )
 
         else:
 
             def step():
-                env.step(torch.rand(n_envs, n_agents, 2, generator=g) * 6 - 3)
+                env.step(torch.rand(n_envs, n_agents, 2, generator=g, device=dev) * 6 - 3)
 
     else:
         import warnings
@@ -123,7 +143,7 @@ def child(
         env = vmas.make_env(
             "flocking",
             num_envs=n_envs,
-            device="cpu",
+            device=DEVICE,
             continuous_actions=True,
             seed=0,
             n_agents=n_agents,
@@ -135,14 +155,14 @@ def child(
         u = [float(a.u_range) for a in env.agents]
 
         def step():
-            env.step([(torch.rand(n_envs, 2, generator=g) * 2 - 1) * r for r in u])
+            env.step([(torch.rand(n_envs, 2, generator=g, device=dev) * 2 - 1) * r for r in u])
 
     wall, cpu, n = _time_steps(step, budget)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # KiB on Linux
     out = {
         # CPU time of the stepping thread: on a shared machine it counts only while this process
         # runs (one torch thread: ours and VMAS compute in the main thread); wall time beside it
-        "rate": n_envs * n_agents * n / cpu,
+        "rate": n_envs * n_agents * n / (cpu if DEVICE == "cpu" else wall),
         "wall_rate": n_envs * n_agents * n / wall,
         "ms_per_step": 1e3 * cpu / n,
         "wall_ms_per_step": 1e3 * wall / n,
@@ -328,7 +348,7 @@ def run_point(
 ):
     """One point in fresh subprocesses; the best of ``repeat`` runs (highest rate)."""
     cmd = [sys.executable, __file__, "--child", impl, str(n_agents), str(n_obstacles)]
-    cmd += [str(n_envs), "--threads", str(threads), "--budget", str(budget)]
+    cmd += [str(n_envs), "--threads", str(threads), "--budget", str(budget), "--device", DEVICE]
     if parts:
         cmd.append("--parts")
     best = None
@@ -436,6 +456,31 @@ def print_parts(label: str, point: dict) -> None:
     print(f"  {'':<28} {p['ops_per_step']:.0f} aten calls/step (nested included); top: {ops}")
 
 
+def gpu_run(have_vmas: bool, threads: int) -> None:
+    """Issue 12's CUDA point: FlockingEnv (torch code: the kernels are CPU-only) and VMAS, both
+    on the GPU, 10 robots / 10 obstacles, wall-clock rates (CUDA synchronised before reading)."""
+    import torch
+
+    if not torch.cuda.is_available():
+        print("CUDA is not available here: the --gpu run needs a GPU (skipped)")
+        return
+    print(f"FlockingEnv vs VMAS flocking on {torch.cuda.get_device_name(0)}, wall clock")
+    rows = []
+    for n_envs in GPU_ENVS:
+        ours = run_point("ours", 10, 10, n_envs, threads, 3.0)
+        ref = run_point("vmas", 10, 10, n_envs, threads, 3.0) if have_vmas else None
+        ratio = ours["rate"] / ref["rate"] if ref else None
+        rows.append({"n_envs": n_envs, "ours": ours, "vmas": ref, "ratio": ratio})
+        tail = f" | VMAS {_rate(ref['rate'])} | {ratio:.1f}x" if ref else ""
+        print(f"  10/10 {n_envs:>6} envs | ours {_rate(ours['rate'])}{tail}", flush=True)
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.path.join(root, GPU_JSON)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(rows, f, indent=1)
+    print(f"(written to {GPU_JSON})")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--threads", type=int, default=1)
@@ -445,7 +490,15 @@ def main() -> None:
     ap.add_argument("--child", nargs=4, metavar=("IMPL", "N", "O", "E"))
     ap.add_argument("--parts", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--compare", nargs=3, metavar=("N", "O", "E"), help=argparse.SUPPRESS)
+    ap.add_argument("--device", default="cpu", help="cpu (default) or cuda: where both run")
+    ap.add_argument(
+        "--gpu",
+        action="store_true",
+        help=f"issue 12's CUDA run: 10/10 at {GPU_ENVS} envs, ours and VMAS on CUDA",
+    )
     args = ap.parse_args()
+    global DEVICE
+    DEVICE = "cuda" if args.gpu else args.device
     if args.child:
         impl, n, o, e = args.child
         child(impl, int(n), int(o), int(e), args.threads, args.budget, args.parts)
@@ -460,6 +513,9 @@ def main() -> None:
         have_vmas = True
     except ImportError:
         have_vmas = False
+    if args.gpu:
+        gpu_run(have_vmas, args.threads)
+        return
     envs = [1, 64] if args.quick else N_ENVS
     budget = 1.0 if args.quick else args.budget
     repeat = 1 if args.quick else args.repeat
