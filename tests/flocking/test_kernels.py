@@ -445,3 +445,84 @@ def test_tensors_that_need_gradients_take_the_tensor_code():
     total = sum(t.sum() for t in terms.values())
     total.backward()
     assert p.grad is not None and bool(p.grad.abs().sum() > 0)
+
+
+# ---------------------------------------------------------------- when the kernels are chosen
+def spy(monkeypatch, name: str) -> list:
+    """Record the calls of ``flocking.kernels.<name>`` (still running it)."""
+    calls = []
+    real = getattr(kernels, name)
+
+    def recording(*args):
+        calls.append(args)
+        return real(*args)
+
+    monkeypatch.setattr(kernels, name, recording)
+    return calls
+
+
+@pytest.mark.parametrize("odd", [None, "positions", "target", "distances", "lidar"])
+def test_the_simple_scheme_chooses_the_kernel_only_for_tensors_it_can_take(monkeypatch, odd):
+    """compiled=None: the kernel for CPU tensors of one dtype that need no gradients; any one
+    input that needs gradients (or, for the LIDAR, has another dtype) keeps the tensor code."""
+    calls = spy(monkeypatch, "simple_potentials")
+    g = torch.Generator().manual_seed(0)
+    p = torch.rand(2, 4, 2, generator=g)
+    fields = {
+        "positions": p,
+        "target": torch.rand(2, 2, generator=g),
+        "distances": distances(p),
+        "lidar": torch.rand(2, 4, 12, generator=g) * 0.2,
+    }
+    if odd == "lidar":
+        fields["lidar"] = fields["lidar"].double()
+    elif odd is not None:
+        fields[odd] = fields[odd].clone().requires_grad_()
+    z = torch.zeros(2, 4, 2)
+    inputs = RewardInputs(
+        fields["positions"], z, fields["target"], torch.zeros(2, 2), z, fields["lidar"],
+        fields["distances"], torch.zeros(2, 4, 4, dtype=torch.bool),
+        torch.zeros(2, 4, dtype=torch.bool),
+    )  # fmt: skip
+    to_target, spacing, hits = SimpleReward(FlockingConfig(n_agents=4))._potentials(inputs)
+    assert len(calls) == (1 if odd is None else 0)
+    if odd in ("positions", "target"):
+        assert to_target.requires_grad
+    if odd == "distances":
+        assert spacing.requires_grad
+
+
+@pytest.mark.parametrize("odd", [None, "origins", "centres"])
+def test_the_lidar_chooses_the_kernel_only_for_tensors_it_can_take(monkeypatch, odd):
+    calls = spy(monkeypatch, "lidar_cast")
+    g = torch.Generator().manual_seed(0)
+    origins, centres = torch.rand(2, 4, 2, generator=g), torch.rand(2, 3, 2, generator=g)
+    if odd == "origins":
+        origins.requires_grad_()
+    elif odd == "centres":
+        centres.requires_grad_()
+    reading = _cast(origins, centres, 0.1, ray_directions(12), 0.2, 0.05, False)
+    assert len(calls) == (1 if odd is None else 0)
+    assert reading.requires_grad == (odd is not None)
+
+
+@pytest.mark.parametrize("odd", [None, "positions", "velocities", "actions", "lidar"])
+def test_the_gibbs_energies_choose_the_kernels_only_for_tensors_they_can_take(monkeypatch, odd):
+    unary, pairwise = spy(monkeypatch, "unary_terms"), spy(monkeypatch, "pairwise_means")
+    g = torch.Generator().manual_seed(0)
+    t = {
+        "positions": torch.rand(2, 4, 2, generator=g),
+        "velocities": torch.randn(2, 4, 2, generator=g),
+        "actions": torch.randn(2, 4, 2, generator=g),
+        "lidar": torch.rand(2, 4, 12, generator=g) * 0.2,
+    }
+    if odd is not None:
+        t[odd].requires_grad_()
+    near = neighbourhoods(distances(t["positions"].detach()), 1.0)
+    inputs = energies.EnergyInputs(
+        t["positions"], t["velocities"], torch.zeros(2, 2), torch.zeros(2, 2), t["actions"],
+        t["lidar"], near, lidar_range=0.2,
+    )  # fmt: skip
+    terms = energies.local_energy_terms(inputs)
+    assert (len(unary), len(pairwise)) == ((1, 1) if odd is None else (0, 0))
+    assert any(v.requires_grad for v in terms.values()) == (odd is not None)

@@ -21,8 +21,11 @@ from flocking.energies import EnergyInputs, GibbsCoefficients, local_energy_term
 from flocking.rewards import GibbsReward, RewardInputs, SimpleReward, make_reward_scheme
 
 
-def _inputs(p, *, lidar=None, velocities=None, distances=None, collided=None, neighbours=None):
-    """One step's RewardInputs at positions p [E, N, 2] (target at rest at the origin)."""
+def _inputs(
+    p, *, lidar=None, velocities=None, distances=None, collided=None, neighbours=None, compiled=None
+):
+    """One step's RewardInputs at positions p [E, N, 2] (target at rest at the origin);
+    ``compiled``: the kernels (True), the tensor code (False), or either as they can run."""
     E, N, _ = p.shape
     d = torch.cdist(p, p) if distances is None else distances
     z = torch.zeros_like(p)
@@ -36,7 +39,12 @@ def _inputs(p, *, lidar=None, velocities=None, distances=None, collided=None, ne
         d,
         torch.zeros(E, N, N, dtype=torch.bool) if neighbours is None else neighbours,
         torch.zeros(E, N, dtype=torch.bool) if collided is None else collided,
+        compiled,
     )
+
+
+# both computations of the simple scheme's potentials: flocking.kernels and the tensor code
+PATHS = pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "tensor"])
 
 
 # ------------------------------------------------------------------------------ the simple scheme
@@ -62,34 +70,37 @@ def test_stepping_before_reset_says_so():
         s.terms(_inputs(torch.zeros(1, 2, 2)))
 
 
-def test_a_collision_reading_is_strictly_inside_the_tolerance():
+@PATHS
+def test_a_collision_reading_is_strictly_inside_the_tolerance(compiled):
     """o_il ∈ (−tol, tol), tol = 0.005: an open interval, so ±0.005 itself is no collision."""
     cfg = FlockingConfig(n_agents=1, n_obstacles=0)
     p = torch.zeros(1, 1, 2, dtype=torch.float64)
     s = SimpleReward(cfg)
-    s.reset(_inputs(p))
+    s.reset(_inputs(p, compiled=compiled))
     lidar = torch.full((1, 1, 12), 0.2, dtype=torch.float64)
     lidar[0, 0, :5] = torch.tensor([0.005, -0.005, 0.0049, -0.0049, 0.0], dtype=torch.float64)
-    collision = s.terms(_inputs(p, lidar=lidar))["collision"]
+    collision = s.terms(_inputs(p, lidar=lidar, compiled=compiled))["collision"]
     assert collision.dtype == torch.float64
     assert collision.item() == -cfg.delta_c * 3
 
 
-def test_two_robots_have_a_distance_term():
+@PATHS
+def test_two_robots_have_a_distance_term(compiled):
     """n = 2: R^d_i = δ_d/(n−1) (Σ_{j≠i} (d_ij,t−1 − d_r)² − Σ_{j≠i} (d_ij,t − d_r)²)."""
     cfg = FlockingConfig(n_agents=2, n_obstacles=0)
     p0 = torch.tensor([[[0.0, 0.0], [0.5, 0.0]]], dtype=torch.float64)
     p1 = torch.tensor([[[0.0, 0.0], [0.3, 0.0]]], dtype=torch.float64)
     s = SimpleReward(cfg)
-    s.reset(_inputs(p0))
-    terms = s.terms(_inputs(p1))
+    s.reset(_inputs(p0, compiled=compiled))
+    terms = s.terms(_inputs(p1, compiled=compiled))
     want = cfg.delta_d / 1 * ((0.5 - cfg.desired_distance) ** 2 - (0.3 - cfg.desired_distance) ** 2)
     assert terms["distance"].dtype == torch.float64
     assert terms["distance"][0].tolist() == pytest.approx([want, want], rel=1e-12)
     assert terms["tracking"][0].tolist() == pytest.approx([0.0, 0.2], rel=1e-12)
 
 
-def test_a_tiny_spacing_change_is_rewarded_in_single_precision():
+@PATHS
+def test_a_tiny_spacing_change_is_rewarded_in_single_precision(compiled):
     """The sums run over j ≠ i only: the diagonal adds exactly nothing, so a change of 1e-8 in
     Σ (d_ij − d_r)² is not lost next to a constant (float32 has 7 digits)."""
     cfg = FlockingConfig(n_agents=2, n_obstacles=0)
@@ -99,8 +110,8 @@ def test_a_tiny_spacing_change_is_rewarded_in_single_precision():
         return torch.tensor([[[0.0, d], [d, 0.0]]])
 
     s = SimpleReward(cfg)
-    s.reset(_inputs(p, distances=dist(0.1001)))
-    r_d = s.terms(_inputs(p, distances=dist(0.1)))["distance"]
+    s.reset(_inputs(p, distances=dist(0.1001), compiled=compiled))
+    r_d = s.terms(_inputs(p, distances=dist(0.1), compiled=compiled))["distance"]
     d0 = float(torch.tensor(0.1001)) - float(torch.tensor(0.1))
     want = cfg.delta_d * d0 * d0
     assert want > 1e-8
