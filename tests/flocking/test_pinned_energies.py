@@ -5,7 +5,9 @@ input checks and their messages, in sums over the wrong robot axis (invisible wi
 neighbourhoods of the other tests), in E_p's edge count, in custom ray angles and in devices.
 These tests pin them: exact messages, asymmetric neighbourhoods against a loop oracle, a single
 directed edge, and the meta device standing in for a non-CPU one ("results keep the input's dtype
-and device", the module's conventions).
+and device", the module's conventions). Since issue 12 every case runs on the compiled terms (the
+CPU default of `local_energy_terms`) and on the tensor code (``energy_path``); the last cases pin
+the compiled branch's own checks.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from dataclasses import fields
 import pytest
 import torch
 
+from flocking import kernels
 from flocking.energies import (
     EnergyInputs,
     GibbsCoefficients,
@@ -37,6 +40,15 @@ from flocking.energies import (
 
 F64 = torch.float64
 K = GibbsCoefficients()
+
+
+@pytest.fixture(autouse=True, params=["kernel", "tensor"])
+def energy_path(request, monkeypatch):
+    """Every case on both computations of the local terms: the compiled passes and the tensor
+    code (what runs on other devices, and for inputs that need gradients)."""
+    if request.param == "tensor":
+        monkeypatch.setattr(kernels, "usable", lambda *tensors: False)
+    return request.param
 
 
 def raises(message: str):
@@ -352,3 +364,26 @@ def test_nearest_obstacle_stays_on_the_lidars_device():
         offsets, visible = nearest_obstacle(lidar, 0.2, angles)
         assert offsets.device.type == "meta" and offsets.shape == (2, 3, 2)
         assert visible.device.type == "meta" and visible.shape == (2, 3)
+
+
+def test_the_compiled_terms_name_a_target_of_the_wrong_shape(energy_path):
+    p = torch.zeros(2, 3, 2)
+    lidar = torch.full((2, 3, 12), 0.2)
+    nb = torch.zeros(2, 3, 3, dtype=torch.bool)
+    for name, bad in (("target_position", 0), ("target_velocity", 1)):
+        targets = [torch.zeros(2, 2), torch.zeros(2, 2)]
+        targets[bad] = torch.zeros(3, 2)  # another number of envs
+        inputs = EnergyInputs(p, p, targets[0], targets[1], p, lidar, nb)
+        with pytest.raises(ValueError, match=f"^{name} must have shape"):
+            local_energy_terms(inputs)
+
+
+def test_the_unary_energy_keeps_gradients(energy_path):
+    """`unary_energy` is the tensor code (the compiled terms have no autograd history)."""
+    p = torch.tensor([[[0.3, 0.4], [1.0, 0.0]]], requires_grad=True)
+    v = torch.zeros(1, 2, 2)
+    inputs = EnergyInputs(p, v, torch.zeros(1, 2), torch.zeros(1, 2), v, torch.full((1, 2, 4), 0.2))
+    energy = unary_energy(inputs)
+    assert energy.requires_grad
+    energy.sum().backward()
+    assert p.grad is not None and float(p.grad.abs().sum()) > 0

@@ -6,6 +6,8 @@ The second round pins the ray casting itself: cast_rays' messages and its direct
 with M != N circles and E != N, exclude_self against a loop, the boundary cases of the module
 docstring's quadratic (a tangent ray hits; a ray starting exactly where it leaves a circle reads
 contact), the one fused cast in double precision, and the device arguments (on the meta device).
+Since issue 12 each case runs on the compiled cast and on the tensor code (``cast_path``), and the
+last cases pin the compiled cast's own pruning: a circle at the edge of the rays' reach is seen.
 """
 
 from __future__ import annotations
@@ -15,7 +17,17 @@ import math
 import pytest
 import torch
 
-from flocking.sensors import cast_rays, lidar, ray_directions
+from flocking import kernels
+from flocking.sensors import _cast, cast_rays, lidar, ray_directions
+
+
+@pytest.fixture(autouse=True, params=["kernel", "tensor"])
+def cast_path(request, monkeypatch):
+    """Every case on both casts: the compiled one (the CPU default since issue 12) and the tensor
+    code it was checked against first (what runs on other devices)."""
+    if request.param == "tensor":
+        monkeypatch.setattr(kernels, "usable", lambda *tensors: False)
+    return request.param
 
 
 def test_one_ray_is_allowed_and_points_along_x():
@@ -214,3 +226,23 @@ def test_the_cast_runs_on_the_positions_device(robot_radius, n_obstacles):
     with _config.patch(meta_nonzero_assume_all_nonzero=True):
         r = _lidar(positions, obstacles, 0.1, dirs, 0.2, 0.0, robot_radius)
     assert r.device.type == "meta" and r.shape == (2, 3, 5) and r.dtype == torch.float32
+
+
+def test_a_circle_at_the_edge_of_the_rays_reach_is_seen(cast_path):
+    """Its centre 50 µm inside s + range + R along a ray: that ray reads range − 50 µm, so no
+    pruning may drop the circle (the compiled cast's reach² + 1e-4 keeps a superset)."""
+    s, rng, R = 0.05, 0.2, 0.1
+    robot = torch.zeros(1, 1, 2, dtype=torch.float64)
+    obstacle = torch.tensor([[[s + rng + R - 5e-5, 0.0]]], dtype=torch.float64)
+    got = _cast(robot, obstacle, R, ray_directions(4, dtype=torch.float64), rng, s, False)
+    assert got[0, 0, 0].item() == pytest.approx(rng - 5e-5, abs=1e-12)
+    assert got[0, 0, 1:].tolist() == [rng] * 3
+
+
+def test_a_far_circle_within_a_long_range_is_seen(cast_path):
+    """A 3 m range reaches a circle 2.5 m away (reading 2.4): the reach is squared, (s + range +
+    R)², which for reaches above 2 m is more than twice the reach (a doubled reach would drop it)."""
+    robot = torch.zeros(1, 1, 2, dtype=torch.float64)
+    obstacle = torch.tensor([[[0.0, 2.5]]], dtype=torch.float64)
+    got = _cast(robot, obstacle, 0.1, ray_directions(4, dtype=torch.float64), 3.0, 0.0, False)
+    assert got[0, 0].tolist() == pytest.approx([3.0, 2.4, 3.0, 3.0], abs=1e-12)

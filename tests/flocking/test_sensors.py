@@ -1,4 +1,7 @@
-"""flocking.sensors against a per-ray, per-circle loop that solves the ray-circle quadratic."""
+"""flocking.sensors against a per-ray, per-circle loop that solves the ray-circle quadratic.
+
+Each test runs on the compiled cast (the CPU default) and on the tensor code (``cast_path``).
+"""
 
 from __future__ import annotations
 
@@ -7,7 +10,15 @@ import math
 import pytest
 import torch
 
+from flocking import kernels
 from flocking.sensors import cast_rays, lidar, ray_directions
+
+
+@pytest.fixture(autouse=True, params=["kernel", "tensor"])
+def cast_path(request, monkeypatch):
+    if request.param == "tensor":
+        monkeypatch.setattr(kernels, "usable", lambda *tensors: False)
+    return request.param
 
 
 def lidar_loop(pos, obs, R, r, n_rays, rng, start, see_robots):
