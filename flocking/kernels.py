@@ -24,9 +24,11 @@ with the torch path to within a few ulps rather than bit for bit (tests/flocking
 compares them over random and crowded states). In float64 both are exact IEEE arithmetic, and the
 world kernel equals the scalar-loop oracle of tests/flocking/test_pinned_world.py.
 
-The kernels run on CPU tensors only; on another device (CUDA) the torch code runs. They are
-compiled on first use (about two seconds) and cached on disk (Numba's ``cache=True``). Setting the
-environment variable ``GIBBS_MARL_NO_NUMBA=1`` switches them off everywhere (`available`).
+The kernels run on CPU tensors only; on another device (CUDA), and for inputs that need gradients,
+the torch code runs (`usable`). They are compiled on first use and cached on disk (Numba's
+``cache=True``, beside this file or in the user's cache folder): about 10 s for all of them the
+first time on this 2-core machine, under a second for each later process. Setting the environment
+variable ``GIBBS_MARL_NO_NUMBA=1`` switches them off everywhere (`available`).
 """
 
 from __future__ import annotations
