@@ -12,7 +12,9 @@ run, ``--threads N`` to change the torch thread count, default 1). For 10 robots
   report modified. Our work per step is therefore at least VMAS's.
 
 and the ratio, the physics substeps each uses, and memory per environment: the peak resident set
-of a fresh process running that point, less the same process's resident set after imports, over
+of a fresh process running that point, less the same process's resident set after imports
+(for ours also after loading the compiled kernels, on a one-env step: some 70 MB of Numba's
+code, once per process, as VMAS's import is once per process), over
 n_envs (includes allocator slack; meaningful at 1024+ environments).
 
 Rates are agent-steps per second of the stepping thread's CPU time (``time.thread_time``; with
@@ -107,7 +109,19 @@ def child(
     if impl == "vmas":
         import vmas  # noqa: F401  (import cost outside the memory baseline)
     else:
-        import flocking  # noqa: F401
+        import flocking
+
+        # the compiled kernels loaded too (Numba's code and compiler state, some 70 MB once per
+        # process), like VMAS's import: outside the memory baseline, which is the envs' own
+        tiny = flocking.FlockingEnv(
+            flocking.FlockingConfig(n_agents=2, n_obstacles=1),
+            1,
+            reward="gibbs" if impl == "gibbs" else "simple",
+            seed=0,
+        )
+        tiny.reset()
+        tiny.step(torch.zeros(1, 2, dtype=torch.long) if tiny.discrete else torch.zeros(1, 2, 2))
+        del tiny
     base = _rss_kb()
     dev = torch.device(DEVICE)
     g = torch.Generator(device=dev).manual_seed(0)
@@ -584,7 +598,7 @@ def main() -> None:
         g = gibbs[label]
         print(
             f"  {label:<6} {g['ms_per_step']:8.1f} ms/step  peak RSS {g['peak_rss_mib']:6.0f} MiB "
-            f"(after imports {g['base_rss_mib']:.0f} MiB)",
+            f"(after imports and kernels {g['base_rss_mib']:.0f} MiB)",
             flush=True,
         )
     print(

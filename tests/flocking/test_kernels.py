@@ -100,10 +100,13 @@ def crowd_world(cfg: FlockingConfig, n_envs: int, size: float, seed: int) -> Wor
     return w
 
 
-@pytest.mark.parametrize("iterations", [64, 1, 0])
-def test_world_kernel_equals_the_torch_step_in_crowds_at_the_walls(iterations):
-    """Overlapping crowds in a corner, coincident robots, many passes (or one, or flags only)."""
-    cfg = FlockingConfig(n_agents=12, n_obstacles=6, collision_iterations=iterations)
+@pytest.mark.parametrize(("iterations", "max_speed"), [(64, None), (1, None), (0, None), (64, 0.7)])
+def test_world_kernel_equals_the_torch_step_in_crowds_at_the_walls(iterations, max_speed):
+    """Overlapping crowds in a corner, coincident robots, many passes (or one, or flags only),
+    with and without the speed cap."""
+    cfg = FlockingConfig(
+        n_agents=12, n_obstacles=6, collision_iterations=iterations, max_speed=max_speed
+    )
     w = crowd_world(cfg, 6, 0.5, seed=iterations)
     g = torch.Generator().manual_seed(2)
     for step in range(15):
