@@ -223,7 +223,8 @@ def test_compiled_without_numba_is_refused_by_name(monkeypatch):
     with pytest.raises(RuntimeError, match="World.compiled needs Numba"):
         w.compiled = True
     assert w.compiled is False
-    with pytest.raises(RuntimeError, match="World.compiled needs Numba"):
+    msg = "^World.compiled needs Numba and GIBBS_MARL_NO_NUMBA unset; set compiled = False$"
+    with pytest.raises(RuntimeError, match=msg):
         on.step(torch.zeros(1, 2, 2))  # switched off after it was set: refused, not ignored
     env = FlockingEnv(FlockingConfig(n_agents=3, n_obstacles=1), 2, seed=0)
     assert env.world.compiled is False
@@ -529,3 +530,25 @@ def test_the_gibbs_energies_choose_the_kernels_only_for_tensors_they_can_take(mo
     terms = energies.local_energy_terms(inputs)
     assert (len(unary), len(pairwise)) == ((1, 1) if odd is None else (0, 0))
     assert any(v.requires_grad for v in terms.values()) == (odd is not None)
+
+
+def test_the_world_kernel_prunes_first_and_redoes_the_step_over_every_pair(monkeypatch):
+    """A default step asks the kernel for the pruned step (and for every pair only when a robot
+    left its budget); an exhaustive world asks for every pair at once."""
+    calls = spy(monkeypatch, "world_step")
+    cfg = FlockingConfig(n_agents=4, n_obstacles=1)
+    w = World(cfg, 1)
+    w.positions = torch.tensor([[[0.0, 0.0], [-0.001, 0.0], [-0.001, 0.0], [0.16, 0.0]]])
+    w.obstacles = torch.tensor([[[-3.0, -3.0]]])
+    start = state_of(w)
+    w.step(torch.zeros(1, 4, 2))  # pushed out of its budget: pruned, then every pair
+    assert [c[13] for c in calls] == [True, False]
+    calls.clear()
+    set_state(w, start)
+    w.positions = torch.tensor([[[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [3.0, 0.0]]])
+    w.step(torch.zeros(1, 4, 2))  # nothing in reach: the pruned step stands
+    assert [c[13] for c in calls] == [True]
+    calls.clear()
+    w.exhaustive = True
+    w.step(torch.zeros(1, 4, 2))
+    assert [c[13] for c in calls] == [False]
