@@ -595,23 +595,22 @@ class FlockingEnv:
             raise RuntimeError("call reset() before step()")
         actions = self._as_actions(actions)
         next_table = None
-        if self.discrete and action_distributions is None and self.world.compiled:
-            acc, next_table = self._discrete_compiled(actions)  # the same, in one pass
-            next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
-        else:
-            acc = self._accelerations(actions)
-        if next_table is not None:
-            pass
-        elif self.discrete:
-            if action_distributions is None:  # the taken actions' one-hots, in float, built
-                # in the observation's gather table (a zero row below), which keeps them
+        if self.discrete and action_distributions is None:
+            # the taken actions' one-hots, in float, built in the observation's gather table
+            # (a zero row below), which keeps them; compiled: accelerations and table in one pass
+            if self.world.compiled:
+                acc, next_table = self._discrete_compiled(actions)
+            else:
+                acc = self._accelerations(actions)
                 idx = actions.to(self.device, torch.long).reshape(-1, 1)
                 next_table = torch.zeros(idx.shape[0] + 1, self.n_actions, device=self.device)
                 next_table[:-1].scatter_(-1, idx, 1.0)
-                next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
-            else:
-                next_dist = self._check_distributions(action_distributions, actions)
+            next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
+        elif self.discrete:
+            acc = self._accelerations(actions)
+            next_dist = self._check_distributions(action_distributions, actions)
         else:
+            acc = self._accelerations(actions)
             if action_distributions is not None:
                 raise ValueError("action_distributions are for discrete actions only")
             next_dist = acc

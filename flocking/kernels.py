@@ -15,6 +15,9 @@ kernel              the torch code it equals                       used by
 `simple_potentials` `SimpleReward`'s potentials and LIDAR hits     ``SimpleReward.terms``
 `pairwise_means`    `energies._pairwise_terms`, averaged over N_i  ``energies.local_energy_terms``
 `neighbourhood`     the neighbour slots of the observation        ``FlockingEnv._observe``
+`unary_terms`       `energies._unary_terms`: ψ_t, ψ_k, ψ_c, ψ_o, ψ_b  ``energies.local_energy_terms``
+`discrete_actions`  `FlockingEnv._accelerations` (discrete) and    ``FlockingEnv.step``
+                    the one-hot A_j table
 ==================  ============================================  ===============================
 
 Each kernel applies the same float operations in the same order as the torch code it replaces, in
@@ -41,11 +44,13 @@ __all__ = [
     "WORLD_CONSTANTS",
     "available",
     "usable",
+    "discrete_actions",
     "lidar_cast",
     "neighbourhood",
     "pair_distances",
     "pairwise_means",
     "simple_potentials",
+    "unary_terms",
     "world_step",
 ]
 

@@ -470,6 +470,16 @@ def print_parts(label: str, point: dict) -> None:
     print(f"  {'':<28} {p['ops_per_step']:.0f} aten calls/step (nested included); top: {ops}")
 
 
+def write_rows(relative: str, rows: list[dict]) -> None:
+    """Write ``rows`` as JSON to ``relative`` (a path from the repository's root) and say so."""
+    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+    path = os.path.join(root, relative)
+    os.makedirs(os.path.dirname(path), exist_ok=True)
+    with open(path, "w") as f:
+        json.dump(rows, f, indent=1)
+    print(f"(written to {relative})")
+
+
 def gpu_run(have_vmas: bool, threads: int) -> None:
     """Issue 12's CUDA point: FlockingEnv (torch code: the kernels are CPU-only) and VMAS, both
     on the GPU, 10 robots / 10 obstacles, wall-clock rates (CUDA synchronised before reading)."""
@@ -487,12 +497,7 @@ def gpu_run(have_vmas: bool, threads: int) -> None:
         rows.append({"n_envs": n_envs, "ours": ours, "vmas": ref, "ratio": ratio})
         tail = f" | VMAS {_rate(ref['rate'])} | {ratio:.1f}x" if ref else ""
         print(f"  10/10 {n_envs:>6} envs | ours {_rate(ours['rate'])}{tail}", flush=True)
-    root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-    path = os.path.join(root, GPU_JSON)
-    os.makedirs(os.path.dirname(path), exist_ok=True)
-    with open(path, "w") as f:
-        json.dump(rows, f, indent=1)
-    print(f"(written to {GPU_JSON})")
+    write_rows(GPU_JSON, rows)
 
 
 def main() -> None:
@@ -624,12 +629,7 @@ def main() -> None:
     rows = issue_12_rows(pts, plain, None if args.quick else gibbs)
     print_issue_12(rows)
     if not args.quick:
-        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-        path = os.path.join(root, ISSUE_12_JSON)
-        os.makedirs(os.path.dirname(path), exist_ok=True)
-        with open(path, "w") as f:
-            json.dump(rows, f, indent=1)
-        print(f"(written to {ISSUE_12_JSON})")
+        write_rows(ISSUE_12_JSON, rows)
     print(f"total {time.perf_counter() - t_start:.0f} s")
 
 

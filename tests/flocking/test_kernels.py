@@ -26,6 +26,8 @@ from flocking.sensors import _cast, ray_directions
 from flocking.world import World
 
 STATE = ("positions", "velocities", "target_pos", "target_vel")
+# the compiled functions of flocking.kernels (not its constants and checks)
+KERNELS = [n for n in kernels.__all__ if n not in ("WORLD_CONSTANTS", "available", "usable")]
 
 
 def state_of(w: World) -> tuple[torch.Tensor, ...]:
@@ -404,9 +406,8 @@ def test_an_env_on_a_world_with_compiled_off_calls_no_kernel(monkeypatch, reward
 
     env = FlockingEnv(FlockingConfig(n_agents=5, n_obstacles=2), 3, reward=reward, seed=0)
     env.world.compiled = False
-    for name in kernels.__all__:
-        if name not in ("WORLD_CONSTANTS", "available"):
-            monkeypatch.setattr(kernels, name, refuse)
+    for name in KERNELS:
+        monkeypatch.setattr(kernels, name, refuse)
     env.reset()
     g = torch.Generator().manual_seed(0)
     for _ in range(3):
@@ -417,9 +418,8 @@ def test_an_env_on_a_world_with_compiled_off_calls_no_kernel(monkeypatch, reward
     monkeypatch.undo()
     env.world.compiled = True
     with pytest.raises(AssertionError, match="a kernel ran"):
-        for name in kernels.__all__:
-            if name not in ("WORLD_CONSTANTS", "available"):
-                monkeypatch.setattr(kernels, name, refuse)
+        for name in KERNELS:
+            monkeypatch.setattr(kernels, name, refuse)
         env.step(torch.zeros(3, 5, dtype=torch.long) if env.discrete else torch.zeros(3, 5, 2))
 
 
