@@ -25,6 +25,11 @@ array([[255, 255, 255, 255, 255, 255],
 
 from __future__ import annotations
 
+import os
+import shutil
+import sys
+import warnings
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -32,7 +37,14 @@ import numpy as np
 if TYPE_CHECKING:
     import rerun as rr
 
-__all__ = ["HumanStream", "canvas", "cell_image", "fill_discs", "spawn_viewer"]
+__all__ = [
+    "HumanStream",
+    "canvas",
+    "cell_image",
+    "fill_discs",
+    "spawn_viewer",
+    "viewer_executable",
+]
 
 Colour = tuple[int, int, int]
 
@@ -125,40 +137,111 @@ def fill_discs(image: np.ndarray, centres: object, radii: object, colours: objec
 # render_mode="human"
 
 
-def spawn_viewer(rec: rr.RecordingStream) -> None:
-    """Connect ``rec`` to a live Rerun viewer: spawn one, or reuse one listening on 9876."""
-    try:
-        rec.spawn()
-    except RuntimeError as e:  # no `rerun` executable on PATH
-        raise RuntimeError(
-            f"render_mode='human' streams to the Rerun viewer, which could not be started ({e}); "
-            "put the environment's bin/ (where `rerun` is installed) on PATH, or start "
-            "`.venv/bin/rerun` yourself first"
-        ) from e
+def viewer_executable() -> str | None:
+    """The Rerun viewer to start: the one beside ``sys.executable`` first, else ``rerun`` on PATH.
+
+    ``.venv/bin/python`` run without activating the environment has the viewer beside it
+    (``.venv/bin/rerun``) but not on PATH; None when neither exists.
+    """
+    beside = Path(sys.executable).parent / "rerun"
+    if beside.is_file() and os.access(beside, os.X_OK):
+        return str(beside)
+    return shutil.which("rerun")
+
+
+VIEWER_PORT = 9876  # where rerun's spawn() starts the viewer, or finds one already running
+
+
+def _can_show_a_window() -> bool:
+    """False on a Linux machine without a display, where a spawned viewer exits at once."""
+    if not sys.platform.startswith("linux"):
+        return True
+    return any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"))
+
+
+def _viewer_listening(port: int = VIEWER_PORT) -> bool:
+    """True when something (a viewer started by hand) accepts connections on ``port``."""
+    import socket
+
+    with socket.socket() as s:
+        s.settimeout(0.2)
+        return s.connect_ex(("127.0.0.1", port)) == 0
+
+
+def spawn_viewer(rec: rr.RecordingStream) -> bool:
+    """Connect ``rec`` to a live Rerun viewer: spawn one, or reuse one listening on 9876.
+
+    Returns True when ``rec`` is connected. Without a viewer (none beside ``sys.executable`` nor
+    on PATH, or no display for its window and none already running), or when it fails to start, it
+    warns and returns False instead of raising: the caller
+    (:class:`HumanStream`) then drops its frames, so ``render()`` never fails for want of a window.
+    """
+    import rerun as rr
+
+    exe = viewer_executable()
+    if exe is None:
+        why = "no `rerun` executable beside the interpreter nor on PATH"
+        hint = "install rerun-sdk (make setup), or start `.venv/bin/rerun` yourself first"
+    elif not _can_show_a_window() and not _viewer_listening():
+        why = "there is no display for its window (DISPLAY and WAYLAND_DISPLAY are unset)"
+        hint = f"use render_mode='rgb_array' here, or start a viewer on port {VIEWER_PORT} first"
+    else:
+        try:
+            rr.spawn(port=VIEWER_PORT, executable_path=exe, recording=rec)
+            return True
+        except (RuntimeError, OSError) as e:
+            why = f"the viewer {exe} could not be started ({e})"
+            hint = f"start `{exe}` yourself first"
+    warnings.warn(
+        f"render_mode='human' streams to the Rerun viewer, and {why}; the frames are dropped "
+        f"({hint})",
+        RuntimeWarning,
+        stacklevel=2,
+    )
+    return False
+
+
+FLUSH_TIMEOUT_S = 5.0  # how long close() waits for the viewer to take the last frames
 
 
 class HumanStream:
     """Streams frames to a Rerun viewer: ``render_mode="human"`` of every gibbs-marl environment.
 
     The viewer is started on the first :meth:`show` (through :func:`spawn_viewer`); each frame is
-    logged as an ``Image`` at ``frame`` on the ``step`` timeline (the step number passed in).
+    logged as an ``Image`` at ``frame`` on the ``step`` timeline (the step number passed in). When
+    no viewer can be started, :func:`spawn_viewer` warns once and every later frame is dropped
+    (not buffered): :meth:`show` never raises for want of a viewer.
     """
 
     def __init__(self, app_id: str) -> None:
         self.app_id = app_id
         self._rec: rr.RecordingStream | None = None
+        self._no_viewer = False
 
     def show(self, frame: np.ndarray, step: int) -> None:
+        if self._no_viewer:
+            return
         import rerun as rr
 
         if self._rec is None:
-            self._rec = rr.RecordingStream(self.app_id)
-            spawn_viewer(self._rec)
+            rec = rr.RecordingStream(self.app_id)
+            if spawn_viewer(rec) is False:  # warned; do not try again on every frame
+                self._no_viewer = True
+                return
+            self._rec = rec
         self._rec.set_time("step", sequence=int(step))
         self._rec.log("frame", rr.Image(frame))
 
     def close(self) -> None:
+        """Flush the frames to the viewer and disconnect; a viewer that went away only warns."""
         if self._rec is not None:
-            self._rec.flush()
-            self._rec.disconnect()
-            self._rec = None
+            rec, self._rec = self._rec, None
+            try:
+                rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            except RuntimeError as e:  # the viewer exited (closed by hand, or could not open)
+                warnings.warn(
+                    f"render_mode='human': the Rerun viewer did not take the last frames ({e})",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+            rec.disconnect()

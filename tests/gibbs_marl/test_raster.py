@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import sys
+import warnings
+
 import numpy as np
 import pytest
 
@@ -106,13 +109,128 @@ def test_human_stream_logs_frames(tmp_path, monkeypatch):
     assert rows == 3
 
 
-def test_a_missing_viewer_is_named(monkeypatch):
-    """Without a `rerun` executable, human mode says what to do (the real spawn_viewer)."""
+def _fake_interpreter(tmp_path, with_viewer):
+    """A bin/ holding a `python` (and a `rerun` when asked), as an unactivated venv has."""
+    bin_ = tmp_path / "bin"
+    bin_.mkdir()
+    (bin_ / "python").write_text("")
+    if with_viewer:
+        (bin_ / "rerun").write_text("#!/bin/sh\n")
+        (bin_ / "rerun").chmod(0o755)
+    return bin_
+
+
+def test_the_viewer_beside_the_interpreter_is_found_without_path(tmp_path, monkeypatch):
+    """``.venv/bin/python`` run unactivated: the viewer is taken from beside ``sys.executable``."""
     import rerun as rr
 
-    def no_viewer(self, **kwargs):
-        raise RuntimeError("Failed to find Rerun Viewer executable in PATH.")
+    bin_ = _fake_interpreter(tmp_path, with_viewer=True)
+    monkeypatch.setattr(sys, "executable", str(bin_ / "python"))
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.setenv("DISPLAY", ":0")
+    spawned = []
+    monkeypatch.setattr(rr, "spawn", lambda **kw: spawned.append(kw))
+    rec = rr.RecordingStream("gibbs_marl_test")
+    assert REAL_SPAWN_VIEWER(rec) is True
+    assert spawned == [{"port": 9876, "executable_path": str(bin_ / "rerun"), "recording": rec}]
 
-    monkeypatch.setattr(rr.RecordingStream, "spawn", no_viewer)
-    with pytest.raises(RuntimeError, match=r"render_mode='human' .* start `\.venv/bin/rerun`"):
-        REAL_SPAWN_VIEWER(rr.RecordingStream("gibbs_marl_test"))
+
+def test_no_display_and_no_running_viewer_warns_before_spawning(tmp_path, monkeypatch):
+    """On a headless Linux machine a spawned viewer exits at once: do not start it, say why."""
+    import rerun as rr
+
+    import gibbs_marl.raster as raster
+
+    bin_ = _fake_interpreter(tmp_path, with_viewer=True)
+    monkeypatch.setattr(sys, "executable", str(bin_ / "python"))
+    monkeypatch.setattr(sys, "platform", "linux")
+    for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(v, raising=False)
+    monkeypatch.setattr(raster, "_viewer_listening", lambda port=9876: False)
+    monkeypatch.setattr(rr, "spawn", lambda **kw: pytest.fail("spawned without a display"))
+    with pytest.warns(RuntimeWarning, match=r"no display for its window.*rgb_array"):
+        assert REAL_SPAWN_VIEWER(rr.RecordingStream("gibbs_marl_test")) is False
+    spawned = []  # a viewer already listening (started by hand) is still used
+    monkeypatch.setattr(raster, "_viewer_listening", lambda port=9876: True)
+    monkeypatch.setattr(rr, "spawn", lambda **kw: spawned.append(kw))
+    assert REAL_SPAWN_VIEWER(rr.RecordingStream("gibbs_marl_test")) is True
+    assert len(spawned) == 1
+
+
+def test_close_after_the_viewer_went_away_warns_instead_of_raising(monkeypatch):
+    import rerun as rr
+
+    import gibbs_marl.raster as raster
+
+    monkeypatch.setattr(raster, "spawn_viewer", lambda rec: True)
+
+    def gone(self, **kw):
+        raise RuntimeError("gRPC has been unable to connect for 6s")
+
+    monkeypatch.setattr(rr.RecordingStream, "flush", gone)
+    stream = HumanStream("gibbs_marl_test")
+    stream.show(canvas(4, 5, (0, 0, 0)), 0)
+    with pytest.warns(RuntimeWarning, match="did not take the last frames"):
+        stream.close()
+    stream.close()  # a second close has nothing left to flush
+
+
+def test_a_missing_viewer_warns_once_and_render_goes_on(tmp_path, monkeypatch):
+    """No viewer beside the interpreter nor on PATH: one warning, frames dropped, no raise."""
+    import rerun as rr
+
+    import gibbs_marl.raster as raster
+
+    bin_ = _fake_interpreter(tmp_path, with_viewer=False)
+    monkeypatch.setattr(sys, "executable", str(bin_ / "python"))
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.setattr(raster, "spawn_viewer", REAL_SPAWN_VIEWER)
+
+    def must_not_spawn(**kw):
+        raise AssertionError("spawn called without an executable")
+
+    monkeypatch.setattr(rr, "spawn", must_not_spawn)
+    stream = HumanStream("gibbs_marl_test")
+    with pytest.warns(RuntimeWarning, match=r"render_mode='human' .* no `rerun` executable"):
+        stream.show(canvas(4, 5, (0, 0, 0)), 0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # a second frame neither warns nor tries again
+        stream.show(canvas(4, 5, (1, 0, 0)), 1)
+    stream.close()
+
+
+def test_a_viewer_that_fails_to_start_warns_instead_of_raising(tmp_path, monkeypatch):
+    import rerun as rr
+
+    bin_ = _fake_interpreter(tmp_path, with_viewer=True)
+    monkeypatch.setattr(sys, "executable", str(bin_ / "python"))
+    monkeypatch.setenv("DISPLAY", ":0")
+
+    def no_viewer(**kwargs):
+        raise RuntimeError("Failed to start the Rerun Viewer.")
+
+    monkeypatch.setattr(rr, "spawn", no_viewer)
+    with pytest.warns(RuntimeWarning, match=r"could not be started \(Failed to start"):
+        assert REAL_SPAWN_VIEWER(rr.RecordingStream("gibbs_marl_test")) is False
+
+
+def test_check_env_tours_human_mode_without_a_viewer(tmp_path, monkeypatch):
+    """The issue's case: check_env on TreasureHunt-v0 with no viewer reachable does not raise."""
+    import gymnasium as gym
+    from gymnasium.utils.env_checker import check_env
+
+    import gibbs_marl.raster as raster
+
+    bin_ = _fake_interpreter(tmp_path, with_viewer=False)
+    monkeypatch.setattr(sys, "executable", str(bin_ / "python"))
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.setattr(raster, "spawn_viewer", REAL_SPAWN_VIEWER)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        check_env(gym.make("gibbs_marl:gibbs_marl/TreasureHunt-v0"))
+    env = gym.make("gibbs_marl:gibbs_marl/TreasureHunt-v0", render_mode="human")
+    with pytest.warns(RuntimeWarning, match="frames are dropped"):
+        env.reset(seed=0)  # human mode streams the first frame at reset
+    assert env.render() is None
+    env.step(1)
+    env.close()
