@@ -5,7 +5,7 @@ PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed-dev
 BENCH_STAMP := $(VENV)/.installed-bench
 
-.PHONY: setup test demo bench lint format clean exercise notebooks figures
+.PHONY: setup test test-portable demo bench lint format clean exercise notebooks figures
 
 setup: $(STAMP)
 
@@ -22,6 +22,14 @@ $(BENCH_STAMP): $(STAMP)
 
 test: setup
 	$(PY) -m pytest
+
+# The numerical tests again on other CPU code paths (issue 24): MKL's conditional-numerical-
+# reproducibility mode, torch's baseline (non-AVX) kernels and Numba's generic x86-64 target, all
+# at once. A float tolerance tuned to this machine's vector units fails here, on the developer's
+# machine, not first on someone else's; see the docstring of tests/flocking/test_kernels.py.
+PORTABLE_ENV := MKL_CBWR=COMPATIBLE ATEN_CPU_CAPABILITY=default NUMBA_CPU_NAME=generic
+test-portable: setup
+	$(PORTABLE_ENV) $(PY) -m pytest -p no:cacheprovider tests/flocking tests/pgm tests/rl
 
 demo: setup
 	@for f in book/chapter*.py; do \

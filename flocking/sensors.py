@@ -154,7 +154,10 @@ def _cast(
     u = centres.reshape(-1, 2).index_select(0, e * M + m) - origins.reshape(-1, 2).index_select(
         0, e * N + i
     )  # [P, 2], c - p_i
-    b = u @ directions.T  # [P, L], u·e_k
+    # [P, L], u·e_k as two products and a sum, each correctly rounded: the same float on every
+    # CPU and for any number of pairs (a matrix product's rounding depends on the BLAS kernel,
+    # which MKL picks by CPU and by the matrix's shape), and the same float as the kernel's.
+    b = u[:, :1] * directions[:, 0] + u[:, 1:] * directions[:, 1]
     # R² as a float32 of the float64 square, per pair or once: the same value either way
     if per_circle:
         r2 = (radius.double() ** 2).to(b.dtype).index_select(0, m).unsqueeze(-1)

@@ -1,13 +1,25 @@
 """Issue 12: the Numba kernels (flocking/kernels.py) against the torch code they replace.
 
 Each kernel does the torch code's float operations in the same order; only the rounding of a
-square root (torch's vectorised float32 sqrt is not always correctly rounded) and of the LIDAR's
-matrix product can differ, so float32 results are compared to within 1e-5 and flags exactly. In
-float64 the world kernel is held to the scalar-loop oracle by tests/flocking/test_pinned_world.py
-(its "compiled" path); here the float32 kernel meets the torch step on random states, crowds,
-walls and the budget fallback, and the sensors, distances and rewards meet their tensor code.
-"""
+square root differs (torch's vectorised float32 sqrt is not always correctly rounded, and which
+vector code torch and Numba run depends on the CPU), so results are compared to a tolerance and
+flags exactly. Why each tolerance holds on any CPU (issue 24):
 
+- LIDAR readings (at most 0.2 m): the two casts differ only in the rounding of one square root,
+  at most a few ulps of a reading (float32: about 1e-8 m); 1e-5 is hundreds of times that.
+- The world step, few contacts (random flights, crowds with 0 or 1 pass): a few ulps of the
+  coordinates (float32 ulp at |x| <= 3 m: 2.4e-7); 1e-5 is 40 ulps.
+- The world step, crowds with 64 contact passes: each pass pushes on positions the last pass
+  moved, so a 1-ulp difference of a square root grows by the passes (here about 500 ulps in one
+  step: 1.2e-4 m in float32 on an AVX-512 CPU, 1.7e-13 m in float64). That growth is a property of
+  the crowd, not of a CPU, so these are compared in float64, to 1e-9 m: a growth of 2 million ulps
+  would still pass, and a wrong pair, pass or push (millimetres) would not.
+
+In float64 the world kernel is also held to the scalar-loop oracle by
+tests/flocking/test_pinned_world.py (its "compiled" path). ``make test-portable`` reruns these
+tests under other CPU code paths (MKL_CBWR=COMPATIBLE, ATEN_CPU_CAPABILITY=default,
+NUMBA_CPU_NAME=generic), so that a tolerance tuned to one machine fails on a developer's machine.
+"""
 from __future__ import annotations
 
 import dataclasses
@@ -87,10 +99,12 @@ def test_world_kernel_equals_the_torch_step_on_random_flights(n_agents, n_obstac
         assert hits > 0  # contacts happened
 
 
-def crowd_world(cfg: FlockingConfig, n_envs: int, size: float, seed: int) -> World:
+def crowd_world(
+    cfg: FlockingConfig, n_envs: int, size: float, seed: int, dtype: torch.dtype = torch.float32
+) -> World:
     """Robots and obstacles dropped overlapping into a ``size`` box at the arena's corner."""
     g = torch.Generator().manual_seed(seed)
-    w = World(cfg, n_envs, generator=g)
+    w = World(cfg, n_envs, generator=g, dtype=dtype)
     w.reset()
     L = cfg.arena_half_size - cfg.agent_radius
     corner = torch.tensor([L - size / 2, L - size / 2])
@@ -99,22 +113,35 @@ def crowd_world(cfg: FlockingConfig, n_envs: int, size: float, seed: int) -> Wor
     w.velocities = torch.randn(n_envs, cfg.n_agents, 2, generator=g)
     w.positions = w.positions.clamp(-L, L)
     w.positions[0, 1] = w.positions[0, 0]  # coincident robots
+    for name in ("positions", "obstacles", "velocities"):
+        setattr(w, name, getattr(w, name).to(dtype))
     return w
 
 
-@pytest.mark.parametrize(("iterations", "max_speed"), [(64, None), (1, None), (0, None), (64, 0.7)])
-def test_world_kernel_equals_the_torch_step_in_crowds_at_the_walls(iterations, max_speed):
+@pytest.mark.parametrize(
+    ("iterations", "max_speed", "dtype", "atol"),
+    [
+        (64, None, torch.float64, 1e-9),
+        (64, 0.7, torch.float64, 1e-9),
+        (1, None, torch.float64, 1e-9),
+        (1, None, torch.float32, 1e-5),
+        (0, None, torch.float32, 1e-5),
+    ],
+)
+def test_world_kernel_equals_the_torch_step_in_crowds_at_the_walls(
+    iterations, max_speed, dtype, atol
+):
     """Overlapping crowds in a corner, coincident robots, many passes (or one, or flags only),
-    with and without the speed cap."""
+    with and without the speed cap; many passes in float64 (the module docstring says why)."""
     cfg = FlockingConfig(
         n_agents=12, n_obstacles=6, collision_iterations=iterations, max_speed=max_speed
     )
-    w = crowd_world(cfg, 6, 0.5, seed=iterations)
+    w = crowd_world(cfg, 6, 0.5, seed=iterations, dtype=dtype)
     g = torch.Generator().manual_seed(2)
     for step in range(15):
-        a = torch.rand(6, 12, 2, generator=g) * 6 - 3
+        a = (torch.rand(6, 12, 2, generator=g) * 6 - 3).to(dtype)
         kernel, torch_step = step_both(w, a, exhaustive=step % 3 == 0)
-        assert_close_step(kernel, torch_step)
+        assert_close_step(kernel, torch_step, atol=atol)
 
 
 def test_the_exhaustive_kernel_equals_the_pruned_one_bit_for_bit():
