@@ -20,6 +20,7 @@ tests/flocking/test_pinned_world.py (its "compiled" path). ``make test-portable`
 tests under other CPU code paths (MKL_CBWR=COMPATIBLE, ATEN_CPU_CAPABILITY=default,
 NUMBA_CPU_NAME=generic), so that a tolerance tuned to one machine fails on a developer's machine.
 """
+
 from __future__ import annotations
 
 import dataclasses
