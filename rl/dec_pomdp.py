@@ -64,6 +64,7 @@ from __future__ import annotations
 
 import heapq
 import itertools
+import math
 from collections.abc import Sequence
 from typing import Any
 
@@ -89,6 +90,23 @@ Rules = list[np.ndarray]  # one agent's observation-history table
 JointPolicy = tuple[Rules, ...]
 
 _DENSE_LIMIT = 20_000_000
+
+
+def _log_history_count(O: int, h: int) -> float:
+    """log of sum_{t<h} O^t, an agent's observation histories over h stages (no big integers)."""
+    if O == 1:
+        return math.log(h)
+    # sum = (O^h - 1) / (O - 1); log(O^h - 1) = h log O + log1p(-O^-h)
+    return h * math.log(O) + math.log1p(-math.exp(-h * math.log(O))) - math.log(O - 1)
+
+
+def _about(log_n: float) -> str:
+    """A count given by its logarithm, for messages: exact below 10^15, else 10^k."""
+    if log_n < math.log(1e15):
+        return f"{round(math.exp(log_n)):,}"
+    if not math.isfinite(log_n):
+        return "more than 10^300"
+    return f"about 10^{log_n / math.log(10):.0f}"
 
 
 class DecPOMDP:
@@ -194,9 +212,11 @@ class DecPOMDP:
             raise ValueError(f"need one action per agent ({self.n_agents}), got {len(actions)}")
         idx = []
         for i, a in enumerate(actions):
+            if isinstance(a, bool | np.bool_):  # True == 1, but not an action
+                raise ValueError(f"agent {i}: an action is an index or a label, got {a!r}")
             if isinstance(a, int | np.integer) and 0 <= int(a) < self.action_counts[i]:
                 idx.append(int(a))
-            elif a in self.action_labels[i]:
+            elif isinstance(a, str) and a in self.action_labels[i]:
                 idx.append(self.action_labels[i].index(a))
             else:
                 raise ValueError(f"agent {i} has no action {a!r}")
@@ -294,13 +314,25 @@ def _check_rules(dec: DecPOMDP, policy: Sequence[Rules], horizon: int) -> list[l
     return out
 
 
-def evaluate_joint_policy(dec: DecPOMDP, policy: Sequence[Rules], horizon: int) -> float:
+def evaluate_joint_policy(
+    dec: DecPOMDP, policy: Sequence[Rules], horizon: int, max_entries: int = _DENSE_LIMIT
+) -> float:
     """E[sum_{t<h} gamma^t R_t] of a deterministic joint policy (exact, any number of agents).
 
     Keeps alpha_t[s, theta_1, ..., theta_n] = P(S_t = s, observation histories theta) and adds
-    gamma^t sum alpha_t(s, theta) r(s, pi(theta)) stage by stage.
+    gamma^t sum alpha_t(s, theta) r(s, pi(theta)) stage by stage. Its largest array, the last
+    transition P(s', o | s, pi(theta)) over every joint history, has S^2 prod_i |O_i|^(h-1)
+    entries; a horizon needing more than ``max_entries`` is refused before any work.
     """
     horizon = check_count(horizon, "horizon")
+    max_entries = check_count(max_entries, "max_entries")
+    S, logO = dec.n_states, sum(math.log(o) for o in dec.observation_counts)
+    log_size = math.log(S) * (2 if horizon > 1 else 1) + (horizon - 1) * logO
+    if log_size > math.log(max_entries):
+        raise ValueError(
+            f"evaluating horizon {horizon} needs {_about(log_size)} entries over the joint "
+            f"observation histories (S^2 prod |O_i|^(h-1); max_entries = {max_entries:,})"
+        )
     rules = _check_rules(dec, policy, horizon)
     n, S = dec.n_agents, dec.n_states
     alpha = dec.mdp.initial.reshape((S,) + (1,) * n)
@@ -324,20 +356,47 @@ def evaluate_joint_policy(dec: DecPOMDP, policy: Sequence[Rules], horizon: int) 
     return value
 
 
-def joint_policy_from_function(dec: DecPOMDP, agent_policy, horizon: int) -> JointPolicy:
-    """Tables from a function ``agent_policy(i, history: tuple of observation indices) -> action``."""
+def _check_table_sizes(dec: DecPOMDP, horizon: int, max_entries: Any) -> None:
+    """Refuse, before any work, a horizon whose observation-history tables (sum_{t<h} |O_i|^t
+    entries for agent i) exceed ``max_entries``."""
+    max_entries = check_count(max_entries, "max_entries")
+    for i, O in enumerate(dec.observation_counts):
+        log_n = _log_history_count(O, horizon)
+        if log_n > math.log(max_entries):
+            raise ValueError(
+                f"horizon {horizon}: agent {i}'s policy table has {_about(log_n)} observation "
+                f"histories (max_entries = {max_entries:,})"
+            )
+
+
+def joint_policy_from_function(
+    dec: DecPOMDP, agent_policy, horizon: int, max_entries: int = _DENSE_LIMIT
+) -> JointPolicy:
+    """Tables from a function ``agent_policy(i, history: tuple of observation indices) -> action``.
+
+    Agent i's table has sum_{t<h} |O_i|^t entries, one call each; a horizon giving any agent more
+    than ``max_entries`` is refused before the first call. Each returned action must be an integer
+    index in [0, |A_i|).
+    """
+    horizon = check_count(horizon, "horizon")
+    _check_table_sizes(dec, horizon, max_entries)
     out = []
     for i in range(dec.n_agents):
-        O = dec.observation_counts[i]
-        out.append(
-            [
-                np.array(
-                    [agent_policy(i, h) for h in itertools.product(range(O), repeat=t)],
-                    dtype=np.int64,
-                )
-                for t in range(horizon)
-            ]
-        )
+        O, A = dec.observation_counts[i], dec.action_counts[i]
+        rules = []
+        for t in range(horizon):
+            row = []
+            for h in itertools.product(range(O), repeat=t):
+                a = agent_policy(i, h)
+                if isinstance(a, bool | np.bool_) or not (
+                    isinstance(a, int | np.integer) and 0 <= a < A
+                ):
+                    raise ValueError(
+                        f"agent_policy({i}, {h}) returned {a!r}: need an action index in [0, {A})"
+                    )
+                row.append(int(a))
+            rules.append(np.array(row, dtype=np.int64))
+        out.append(rules)
     return tuple(out)
 
 
@@ -362,8 +421,12 @@ def _two_agents(dec: DecPOMDP, who: str) -> None:
         raise ValueError(f"{who} is implemented for two agents, this Dec-POMDP has {dec.n_agents}")
 
 
-def _tree_count(A: int, O: int, h: int) -> int:
-    return A ** sum(O**t for t in range(h))
+def _log_tree_count(A: int, O: int, h: int) -> float:
+    """log of A^(sum_{t<h} O^t), the number of policy trees, without forming the integer."""
+    log_hist = _log_history_count(O, h)
+    if A == 1:
+        return 0.0
+    return math.inf if log_hist > 700 else math.log(A) * math.exp(log_hist)
 
 
 def brute_force_optimum(
@@ -372,15 +435,22 @@ def brute_force_optimum(
     """The optimal joint policy by evaluating every pair of policy trees (two agents).
 
     Raises ValueError when there are more than ``max_pairs`` pairs (Dec-Tiger h = 4 would need
-    3^15 trees per agent: use :func:`maa_star`).
+    3^15 trees per agent: use :func:`maa_star`). The count is compared in logarithms, so a long
+    horizon is refused at once (Dec-Tiger h = 30 has 3^(2^30 - 1) trees per agent).
     """
     _two_agents(dec, "brute_force_optimum")
     horizon = check_count(horizon, "horizon")
+    max_pairs = check_count(max_pairs, "max_pairs")
     (A1, A2), (O1, O2) = dec.action_counts, dec.observation_counts
-    pairs = _tree_count(A1, O1, horizon) * _tree_count(A2, O2, horizon)
-    if pairs > max_pairs:
+    log_pairs = _log_tree_count(A1, O1, horizon) + _log_tree_count(A2, O2, horizon)
+    over = log_pairs > math.log(max_pairs) + 1.0
+    if not over and log_pairs > math.log(max_pairs) - 1.0:  # near the limit: the exact integers
+        n1, n2 = (sum(o**t for t in range(horizon)) for o in (O1, O2))
+        over = A1**n1 * A2**n2 > max_pairs
+    if over:
         raise ValueError(
-            f"horizon {horizon} has {pairs:,} pairs of policy trees (max_pairs = {max_pairs:,})"
+            f"horizon {horizon} has {_about(log_pairs)} pairs of policy trees "
+            f"(max_pairs = {max_pairs:,})"
         )
     S = dec.n_states
     P = dec.dynamics.reshape(S, A1, A2, S, O1, O2)
@@ -430,8 +500,19 @@ def _tree_to_rules(trees, root: int, O: int) -> Rules:
 def centralised_pomdp_value(dec: DecPOMDP, beliefs: np.ndarray, steps: int, memo=None):
     """Q_POMDP: the optimal value of the centralised POMDP (every agent sees the joint
     observation) over ``steps`` stages, for unnormalised beliefs ``[B, S]`` (mass times belief;
-    the value is positively homogeneous). An upper bound on any Dec-POMDP policy's value."""
+    the value is positively homogeneous). An upper bound on any Dec-POMDP policy's value.
+
+    V_k(b) = max_a [ b . r(., a) + gamma sum_o ||b T_a Z_o|| V_{k-1}(b T_a Z_o / ||b T_a Z_o||) ],
+    V_0 = 0, memoised on (k, b rounded to 12 digits). The recursion runs on an explicit stack, so
+    any ``steps`` >= 0 works without Python's recursion limit (the cost is the number of distinct
+    beliefs reached).
+    """
+    steps = check_count(steps, "steps", minimum=0)
     beliefs = np.atleast_2d(np.asarray(beliefs, dtype=float))
+    if beliefs.ndim != 2 or beliefs.shape[1] != dec.n_states:
+        raise ValueError(f"beliefs must have shape [B, {dec.n_states}], got {beliefs.shape}")
+    if not (np.isfinite(beliefs).all() and (beliefs >= 0).all()):
+        raise ValueError("beliefs must be finite and non-negative (mass times a belief)")
     memo = {} if memo is None else memo
     out = np.zeros(len(beliefs))
     if steps == 0:
@@ -441,15 +522,51 @@ def centralised_pomdp_value(dec: DecPOMDP, beliefs: np.ndarray, steps: int, memo
         if mass <= 0:
             continue
         b = beta / mass
-        key = (steps, tuple(np.round(b, 12)))
-        if key not in memo:
-            nxt = np.einsum("s,sato->aot", b, dec.dynamics)  # [A, O, S']
-            future = centralised_pomdp_value(
-                dec, nxt.reshape(-1, dec.n_states), steps - 1, memo
-            ).reshape(nxt.shape[:2])
-            memo[key] = float(np.max(b @ dec.rewards + dec.gamma * future.sum(axis=1)))
-        out[k] = mass * memo[key]
+        out[k] = mass * _q_pomdp(dec, b, steps, memo)
     return out
+
+
+def _children(dec: DecPOMDP, b: np.ndarray, steps: int):
+    """The successors of normalised belief ``b`` with ``steps`` to go: [A, O] masses and keys."""
+    nxt = np.einsum("s,sato->aot", b, dec.dynamics).reshape(-1, dec.n_states)  # [A O, S']
+    mass = nxt.sum(axis=1)
+    kids = []
+    for beta, m in zip(nxt, mass, strict=True):
+        if m <= 0:
+            kids.append(None)
+        else:
+            nb = beta / m
+            kids.append(((steps - 1, tuple(np.round(nb, 12))), nb))
+    return mass, kids
+
+
+def _q_pomdp(dec: DecPOMDP, b: np.ndarray, steps: int, memo: dict) -> float:
+    """V_steps(b) for a normalised belief (see :func:`centralised_pomdp_value`), depth first on an
+    explicit stack: a belief is valued once all its successors are in ``memo``."""
+    root = (steps, tuple(np.round(b, 12)))
+    stack = [(root, b)]
+    n_actions = dec.dynamics.shape[1]
+    while stack:
+        key, belief = stack[-1]
+        if key in memo:
+            stack.pop()
+            continue
+        k = key[0]
+        mass, kids = _children(dec, belief, k)
+        if k > 1:
+            todo = [kid for kid in kids if kid is not None and kid[0] not in memo]
+            if todo:
+                stack.extend(todo)
+                continue
+        future = np.zeros(len(kids))
+        if k > 1:
+            for n, kid in enumerate(kids):
+                if kid is not None:
+                    future[n] = mass[n] * memo[kid[0]]
+        future = future.reshape(n_actions, -1)
+        memo[key] = float(np.max(belief @ dec.rewards + dec.gamma * future.sum(axis=1)))
+        stack.pop()
+    return memo[root]
 
 
 class SearchStats:
@@ -524,6 +641,7 @@ def maa_star(
     max_children: int = 2_000_000,
     stats: SearchStats | None = None,
     cluster: bool = True,
+    max_entries: int = _DENSE_LIMIT,
 ) -> tuple[float, JointPolicy]:
     """The optimal joint policy over ``horizon`` stages by multi-agent A* (two agents).
 
@@ -532,10 +650,14 @@ def maa_star(
     and the other agent's histories), so decision rules range over types, not histories: this is
     what brings Dec-Tiger h = 5 and 6 within reach. Raises ValueError when a node would have more
     than ``max_children`` children (without clustering, Dec-Tiger h = 5 needs 3^8 x 3^8 at
-    stage 3).
+    stage 3). The policy it returns (and the history-to-type maps it keeps) has
+    sum_{t<h} |O_i|^t entries per agent; a horizon needing more than ``max_entries`` is refused
+    before the search starts (Dec-Tiger: h <= 24).
     """
     _two_agents(dec, "maa_star")
     horizon = check_count(horizon, "horizon")
+    max_children = check_count(max_children, "max_children")
+    _check_table_sizes(dec, horizon, max_entries)
     stats = SearchStats() if stats is None else stats
     (A1, A2), (O1, O2) = dec.action_counts, dec.observation_counts
     S, g = dec.n_states, dec.gamma

@@ -188,3 +188,106 @@ def test_validation():
         maa_star(random_dec_pomdp(2, (2, 2, 2), (2, 2, 2), seed=0), 1)
     with pytest.raises(ValueError, match="no action"):
         tiger.joint_action(("listen", "dance"))
+
+
+# ------------------------------------------------------------ guards before the work (issue 24)
+def test_brute_force_counts_trees_in_logarithms():
+    """3^(2^h - 1) trees per agent is never formed: the message gives its power of ten."""
+    tiger = dec_tiger()
+    # h = 7: 3^127 trees per agent, 3^254 ~ 10^121 pairs (the old message printed all 122 digits)
+    with pytest.raises(ValueError, match=r"horizon 7 has about 10\^121 pairs .*max_pairs = 5,000"):
+        brute_force_optimum(tiger, 7)
+    with pytest.raises(ValueError, match=r"horizon 30 has about 10\^1024610092 pairs"):
+        brute_force_optimum(tiger, 30)
+    with pytest.raises(ValueError, match=r"horizon 1000000 has more than 10\^300 pairs"):
+        brute_force_optimum(tiger, 10**6)
+    # at the limit the exact integers decide: h = 2 has 27 x 27 = 729 pairs
+    assert round(brute_force_optimum(tiger, 2, max_pairs=729)[0], 4) == -4.0
+    with pytest.raises(ValueError, match=r"729 pairs of policy trees \(max_pairs = 728\)"):
+        brute_force_optimum(tiger, 2, max_pairs=728)
+    with pytest.raises(ValueError, match="max_pairs must be a positive integer"):
+        brute_force_optimum(tiger, 2, max_pairs=0)
+
+
+def test_joint_policy_from_function_refuses_a_huge_horizon_before_calling():
+    tiger = dec_tiger()
+
+    def never(i, h):
+        raise AssertionError("called before the size check")
+
+    with pytest.raises(ValueError, match=r"horizon 40: agent 0's policy table has 1,099,511,"):
+        joint_policy_from_function(tiger, never, 40)
+    with pytest.raises(ValueError, match=r"7 observation histories \(max_entries = 6\)"):
+        joint_policy_from_function(tiger, never, 3, max_entries=6)  # 1 + 2 + 4 histories
+    assert len(joint_policy_from_function(tiger, lambda i, h: 0, 3, max_entries=7)[0]) == 3
+    for bad in (-1, 2.5, None):
+        with pytest.raises(ValueError, match="horizon must be a positive integer"):
+            joint_policy_from_function(tiger, never, bad)
+
+
+@pytest.mark.parametrize("action", [9, -1, True, 1.0, "listen", None])
+def test_joint_policy_from_function_names_a_bad_action(action):
+    with pytest.raises(
+        ValueError, match=r"agent_policy\(0, \(\)\) returned .* need an action index"
+    ):
+        joint_policy_from_function(dec_tiger(), lambda i, h: action, 2)
+
+
+def test_evaluate_joint_policy_refuses_before_allocating():
+    """h = 22 over Dec-Tiger's joint histories: S^2 4^21 = 1.8e13 entries, refused by name."""
+    tiger = dec_tiger()
+    policy = tuple([np.zeros(2**t, dtype=np.int64) for t in range(22)] for _ in range(2))
+    with pytest.raises(ValueError, match=r"horizon 22 needs 17,592,186,044,416 entries"):
+        evaluate_joint_policy(tiger, policy, 22)
+    listen = joint_policy_from_function(tiger, lambda i, h: 0, 3)
+    # h = 3: S^2 4^2 = 64 entries; the limit is inclusive
+    assert evaluate_joint_policy(tiger, listen, 3, max_entries=64) == -6.0
+    with pytest.raises(ValueError, match=r"max_entries = 63"):
+        evaluate_joint_policy(tiger, listen, 3, max_entries=63)
+
+
+def test_maa_star_refuses_a_horizon_whose_tables_cannot_exist():
+    """maa_star(dec_tiger(), 10**6) died with RecursionError in its Q_POMDP bound."""
+    tiger = dec_tiger()
+    with pytest.raises(ValueError, match=r"horizon 1000000: .* about 10\^301030 observation"):
+        maa_star(tiger, 10**6)
+    with pytest.raises(ValueError, match=r"horizon 25: .*max_entries = 20,000,000"):
+        maa_star(tiger, 25)  # 2^25 - 1 histories per agent
+
+
+def one_state_dec_pomdp(gamma):
+    """S = 1: the belief never changes, so Q_POMDP has one belief per stage."""
+    T = np.ones((1, 4, 1))
+    R = np.array([0.5, -1.0, 2.0, 0.0]).reshape(1, 4, 1)
+    mdp = rl.TabularMDP(T, R, [1.0], gamma)
+    return DecPOMDP(mdp, np.full((4, 1, 4), 0.25), (2, 2), (2, 2))
+
+
+def test_centralised_pomdp_value_runs_any_number_of_steps_without_recursion():
+    dec = one_state_dec_pomdp(0.99)
+    steps = 5000  # beyond Python's recursion limit (1000): the old recursion raised RecursionError
+    v = centralised_pomdp_value(dec, np.array([[2.0]]), steps)[0]
+    # every stage takes the best reward 2: V = mass 2 x 2 (1 - gamma^steps) / (1 - gamma)
+    assert np.isclose(v, 2 * 2 * (1 - 0.99**steps) / (1 - 0.99), rtol=1e-9)
+
+
+@pytest.mark.parametrize("steps", [-1, 2.5, None, float("nan")])
+def test_centralised_pomdp_value_names_bad_steps(steps):
+    tiger = dec_tiger()
+    with pytest.raises(ValueError, match=r"steps must be a non-negative integer"):
+        centralised_pomdp_value(tiger, tiger.mdp.initial, steps)
+
+
+def test_centralised_pomdp_value_names_bad_beliefs():
+    tiger = dec_tiger()
+    with pytest.raises(ValueError, match=r"beliefs must have shape \[B, 2\]"):
+        centralised_pomdp_value(tiger, [0.2, 0.3, 0.5], 2)
+    with pytest.raises(ValueError, match="finite and non-negative"):
+        centralised_pomdp_value(tiger, [0.5, -0.5], 2)
+
+
+@pytest.mark.parametrize("action", [True, np.bool_(False), 1.0, None])
+def test_joint_action_refuses_what_is_neither_index_nor_label(action):
+    """``(True, 0)`` was taken as joint action 3 (True == 1)."""
+    with pytest.raises(ValueError, match="agent 0"):
+        dec_tiger().joint_action((action, 0))
