@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["check_count", "check_positive", "check_seed", "check_finite"]
+__all__ = ["check_count", "check_positive", "check_probability", "check_seed", "check_finite"]
 
 
 def check_count(n: Any, name: str, minimum: int = 1, allow_none: bool = False) -> int | None:
@@ -52,6 +52,26 @@ def check_positive(x: Any, name: str) -> float:
         and x > 0
     ):
         raise ValueError(f"{name} must be a positive finite number, got {x!r}")
+    return float(x)
+
+
+def check_probability(x: Any, name: str) -> float:
+    """``x`` as a float in [0, 1] (an accuracy, a slip probability); strings and bools refused.
+
+    >>> check_probability(np.float32(0.5), "accuracy")
+    0.5
+    >>> check_probability("0.8", "accuracy")
+    Traceback (most recent call last):
+    ...
+    ValueError: accuracy must be a probability in [0, 1], got '0.8'
+    """
+    if not (
+        isinstance(x, numbers.Real)
+        and not isinstance(x, bool | np.bool_)
+        and math.isfinite(x)
+        and 0.0 <= x <= 1.0
+    ):
+        raise ValueError(f"{name} must be a probability in [0, 1], got {x!r}")
     return float(x)
 
 

@@ -70,7 +70,7 @@ from typing import Any
 
 import numpy as np
 
-from rl._checks import check_count
+from rl._checks import check_count, check_probability
 from rl.mdp import TabularMDP
 
 __all__ = [
@@ -245,8 +245,7 @@ def dec_tiger(accuracy: float = 0.85) -> DecPOMDP:
     different doors -100; one opens the tiger's door while the other listens -101; one opens the
     other door while the other listens +9. gamma = 1.
     """
-    if not 0.0 <= accuracy <= 1.0:
-        raise ValueError(f"accuracy must be a probability in [0, 1], got {accuracy}")
+    accuracy = check_probability(accuracy, "accuracy")
     L, OL, OR = 0, 1, 2
     S, A = 2, 3
     T = np.full((S, A * A, S), 0.5)

@@ -45,6 +45,7 @@ from typing import Any
 
 import numpy as np
 
+from rl._checks import check_count, check_probability, check_seed
 from rl.mdp import TabularMDP
 from rl.treasure_hunt import TREASURE_STATES, treasure_hunt
 
@@ -277,17 +278,55 @@ def sample_episode(
 ) -> tuple[list[int], list[int], list[int]]:
     """Sample states s_0..s_T, actions a_0..a_{T-1} and observations o_1..o_T.
 
-    ``policy[s, a]`` is an MDP policy (the sampler sees the state; the belief does not), or a
-    callable ``t -> action``. Stops early at a terminal state.
+    ``policy[s, a]`` is an MDP policy (an [S, A] array of probabilities; the sampler sees the
+    state, the belief does not), or a callable ``t -> action`` (an index or a label). ``steps`` >= 0
+    is T; the episode stops early at a terminal state. ``seed`` is a non-negative integer.
     """
-    rng = np.random.default_rng(seed)
+    if not isinstance(pomdp, TabularPOMDP):
+        raise ValueError(f"pomdp must be a TabularPOMDP, got {type(pomdp).__name__}")
+    steps = check_count(steps, "steps", minimum=0)
+    rng = np.random.default_rng(check_seed(seed))
     mdp = pomdp.mdp
+    table = None
+    if not callable(policy):
+        try:
+            table = np.asarray(policy, dtype=float)
+        except (TypeError, ValueError) as err:
+            raise ValueError(
+                f"policy must be an [S, A] array of probabilities or a callable ({err})"
+            ) from None
+        if table.shape != (mdp.n_states, mdp.n_actions):
+            raise ValueError(
+                f"policy must have shape ({mdp.n_states}, {mdp.n_actions}), got {table.shape}"
+            )
+        live = ~mdp.terminal
+        rows_ok = (
+            np.isfinite(table).all(axis=1)
+            & (table >= 0).all(axis=1)
+            & (np.abs(table.sum(axis=1) - 1.0) <= 1e-8)
+        )
+        if not rows_ok[live].all():
+            s_bad = int(np.flatnonzero(live & ~rows_ok)[0])
+            raise ValueError(
+                f"policy[{mdp.states[s_bad]!r}] must be a probability distribution over the actions"
+            )
     s = int(rng.choice(mdp.n_states, p=mdp.initial))
     states, actions, obs = [s], [], []
     for t in range(steps):
         if mdp.terminal[s]:
             break
-        a = int(policy(t)) if callable(policy) else int(rng.choice(mdp.n_actions, p=policy[s]))
+        if table is None:
+            chosen = policy(t)
+            try:
+                a = _action(pomdp, chosen)
+            except ValueError as err:
+                raise ValueError(f"policy({t}) returned {chosen!r}: {err}") from None
+        else:
+            a = int(rng.choice(mdp.n_actions, p=table[s]))
+        if not mdp.available[s, a]:
+            raise ValueError(
+                f"step {t}: action {mdp.actions[a]!r} is not available in state {mdp.states[s]!r}"
+            )
         s = int(mdp.next_states[s, a, rng.choice(mdp.n_successors, p=mdp.next_probs[s, a])])
         o = int(rng.choice(pomdp.n_observations, p=pomdp._Z[a, s]))
         states.append(s)
@@ -307,9 +346,8 @@ def noisy_treasure_hunt(accuracy: float = 0.8, slip: float = 0.2) -> TabularPOMD
     >>> pomdp.sensor()[0]
     array([0.8       , 0.06666667, 0.06666667, 0.06666667])
     """
-    if not 0.0 <= accuracy <= 1.0:
-        raise ValueError(f"accuracy must be a probability in [0, 1], got {accuracy}")
-    mdp = treasure_hunt(slip=slip)
+    accuracy = check_probability(accuracy, "accuracy")
+    mdp = treasure_hunt(slip=check_probability(slip, "slip"))
     Z = np.full((4, 4), (1.0 - accuracy) / 3.0)
     np.fill_diagonal(Z, accuracy)
     return TabularPOMDP(mdp, Z, observations=list(TREASURE_STATES))

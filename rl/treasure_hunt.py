@@ -33,6 +33,7 @@ from typing import Literal
 
 import numpy as np
 
+from rl._checks import check_probability
 from rl.mdp import TabularMDP
 
 __all__ = ["treasure_hunt", "l1_distance", "TREASURE_STATES", "MOVES", "ACTIONS", "DIAMOND"]
@@ -72,8 +73,7 @@ def treasure_hunt(
     >>> [[adj.actions[a] for a in np.flatnonzero(adj.available[s])] for s in range(4)]
     [['down', 'right'], ['down', 'left'], ['up', 'right'], ['up', 'left']]
     """
-    if not 0.0 <= slip <= 1.0:
-        raise ValueError(f"slip must be a probability in [0, 1], got {slip}")
+    slip = check_probability(slip, "slip")
     if actions not in ("fixed", "adjacent"):
         raise ValueError(f"actions must be 'fixed' or 'adjacent', got {actions!r}")
     S, A = len(TREASURE_STATES), len(ACTIONS)

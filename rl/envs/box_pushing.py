@@ -89,6 +89,8 @@ relative to it, (dx + size - 1, dy + size - 1): ``MultiDiscrete([5] * 8 + [2 siz
 
 from __future__ import annotations
 
+import numbers
+from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
@@ -168,7 +170,15 @@ class BoxPushingEnv(ParallelEnv):
         self.horizon = check_count(horizon, "horizon")
         self.reward_kind = reward
         self.communication = bool(communication)
-        gx, gy = (self.size, (self.size + 1) // 2) if goal is None else goal
+        if goal is None:
+            gx, gy = self.size, (self.size + 1) // 2
+        else:
+            ok = not isinstance(goal, str) and hasattr(goal, "__len__") and len(goal) == 2
+            if not ok or any(
+                isinstance(c, bool | np.bool_) or not isinstance(c, numbers.Integral) for c in goal
+            ):  # (2.5, 3) is refused, not truncated to (2, 3)
+                raise ValueError(f"goal must be a cell (x, y) of two integers, got {goal!r}")
+            gx, gy = int(goal[0]), int(goal[1])
         if not (1 <= gx <= self.size and 1 <= gy <= self.size):
             raise ValueError(f"goal {goal} must lie on the {self.size} x {self.size} grid")
         if gx == 1:
@@ -275,15 +285,26 @@ class BoxPushingEnv(ParallelEnv):
     def step(self, actions: dict[str, Any]):
         if not self.agents:
             raise RuntimeError("step() called on a finished episode: call reset() first")
+        if not isinstance(actions, Mapping):
+            raise ValueError(
+                f"step() takes a dict of actions, one per agent {self.agents}, got "
+                f"{type(actions).__name__}"
+            )
         missing = [a for a in self.agents if a not in actions]
         if missing:
             raise ValueError(f"step() needs an action for every live agent, missing {missing}")
+        unknown = [a for a in actions if a not in self.agents]
+        if unknown:
+            raise ValueError(f"step(): no live agent {unknown} (the agents are {self.agents})")
         act = []
         for a in _AGENTS:
             v = actions[a]
-            if not self._act_space[a].contains(np.int64(v)):
+            # Discrete.contains takes Python and numpy integers (and 0-d integer arrays) but
+            # also True; floats such as 1.5 and strings such as "1" are refused, not truncated
+            if isinstance(v, bool | np.bool_) or not self._act_space[a].contains(v):
                 raise ValueError(
-                    f"{a}: action must be 0 (up), 1 (down), 2 (left), 3 (right), got {v!r}"
+                    f"{a}: action must be an integer 0 (up), 1 (down), 2 (left) or 3 (right), "
+                    f"got {v!r}"
                 )
             act.append(int(v))
         old_robots = self.robots.copy()
@@ -473,6 +494,7 @@ class BoxPushingBatch:
         self.big_alive = np.zeros(E, dtype=bool)
         self.t = np.zeros(E, dtype=np.int64)
         self.live = np.zeros(E, dtype=bool)
+        self._started = False  # set by reset() or load(): step() before either is refused
 
     def load(self, row: int, env: BoxPushingEnv) -> None:
         """Copy the state of a PettingZoo board into row ``row``."""
@@ -483,6 +505,7 @@ class BoxPushingBatch:
         self.big[row] = 0 if env.big is None else env.big
         self.t[row] = env.t
         self.live[row] = bool(env.agents)
+        self._started = True
 
     def reset(self, seeds: Any) -> np.ndarray:
         """Start one episode per board, board e drawn as ``BoxPushingEnv().reset(seed=seeds[e])``."""
@@ -535,9 +558,18 @@ class BoxPushingBatch:
         return x
 
     def step(self, actions: Any):
+        """One joint move on every board; actions [E, 2] integers in 0..3 (class docstring)."""
+        if not self._started:
+            raise RuntimeError("BoxPushingBatch.step() called before reset(): no board has begun")
         a = np.asarray(actions)
-        if a.shape != (self.n_envs, 2) or a.min() < 0 or a.max() > 3:
-            raise ValueError(f"actions must be integers in 0..3 of shape ({self.n_envs}, 2)")
+        want = f"integers in 0..3 of shape ({self.n_envs}, 2)"
+        if a.shape != (self.n_envs, 2):
+            raise ValueError(f"actions must be {want}, got shape {a.shape}")
+        if not np.issubdtype(a.dtype, np.integer):  # 1.5, NaN, None, "1", True are not actions
+            bad = a.reshape(-1)[0] if a.size else None
+            raise ValueError(f"actions must be {want}, got dtype {a.dtype} (e.g. {bad!r})")
+        if a.min() < 0 or a.max() > 3:
+            raise ValueError(f"actions must be {want}, got values in [{a.min()}, {a.max()}]")
         live = self.live.copy()
         d = _MOVES[a]  # [E, 2, 2]
         robots, E = self.robots.copy(), self.n_envs

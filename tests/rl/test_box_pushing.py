@@ -301,3 +301,74 @@ def test_features_are_one_hot_per_observation_component():
             want = np.zeros(int(batch.nvec.sum()), np.float32)
             want[offs + obs[e, i]] = 1.0
             assert np.array_equal(x[e, i], want)
+
+
+# ----------------------------------------------------- silent and cryptic inputs (issue 24)
+@pytest.mark.parametrize("bad", [1.5, "1", True, np.bool_(True), 1.0, None, np.array([1])])
+def test_an_action_that_is_not_an_integer_is_refused(bad):
+    """1.5, "1" and True were taken as action 1."""
+    env = BoxPushingEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"robot_1: action must be an integer 0 \(up\)"):
+        env.step({"robot_1": bad, "robot_2": 0})
+
+
+def test_numpy_integer_actions_are_accepted():
+    env = BoxPushingEnv()
+    env.reset(seed=0)
+    env.step({"robot_1": np.int64(1), "robot_2": np.array(2)})  # what action_space.sample() gives
+    assert env.t == 1
+
+
+def test_an_action_for_an_agent_that_does_not_exist_is_refused():
+    env = BoxPushingEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"no live agent \['robot_3'\]"):
+        env.step({"robot_1": 0, "robot_2": 0, "robot_3": 1})
+    with pytest.raises(ValueError, match="takes a dict of actions"):
+        env.step([0, 0])
+    assert env.t == 0  # nothing moved
+
+
+@pytest.mark.parametrize("goal", [(2.5, 3), (5,), (5, 3, 1), "53", (True, 3), 5])
+def test_a_goal_that_is_not_a_cell_of_integers_is_refused(goal):
+    """goal=(2.5, 3) became (2, 3)."""
+    with pytest.raises(ValueError, match=r"goal must be a cell \(x, y\) of two integers"):
+        BoxPushingEnv(goal=goal)
+
+
+def test_a_goal_of_numpy_integers_is_accepted():
+    assert BoxPushingEnv(goal=(np.int64(5), 2)).goal.tolist() == [5, 2]
+
+
+def test_batch_step_before_reset_is_refused():
+    """It returned zero rewards for every board."""
+    from rl.envs.box_pushing import BoxPushingBatch
+
+    batch = BoxPushingBatch(3)
+    with pytest.raises(RuntimeError, match=r"step\(\) called before reset\(\)"):
+        batch.step(np.zeros((3, 2), dtype=np.int64))
+    batch.reset([0, 1, 2])
+    _, rewards, *_ = batch.step(np.zeros((3, 2), dtype=np.int64))
+    assert (rewards != 0).all()  # -1 a step at least: live boards pay
+
+
+@pytest.mark.parametrize(
+    "actions, match",
+    [
+        (None, r"got shape \(\)"),
+        (np.full((3, 2), np.nan), "got dtype float64"),
+        (np.full((3, 2), 1.5), "got dtype float64"),
+        (np.full((3, 2), True), "got dtype bool"),
+        ([[0, 1], [None, 1], [1, 1]], "got dtype object"),
+        (np.full((3, 2), 4), r"got values in \[4, 4\]"),
+        (np.zeros((2, 2), dtype=np.int64), r"got shape \(2, 2\)"),
+    ],
+)
+def test_batch_actions_are_named_when_wrong(actions, match):
+    from rl.envs.box_pushing import BoxPushingBatch
+
+    batch = BoxPushingBatch(3)
+    batch.reset([0, 1, 2])
+    with pytest.raises(ValueError, match=r"actions must be integers in 0\.\.3 .*" + match):
+        batch.step(actions)

@@ -130,3 +130,63 @@ def test_sensor_array_is_read_only():
     pomdp = noisy_treasure_hunt()
     with pytest.raises(ValueError, match="read-only"):
         pomdp.observation_model[0, 0] = 1.0
+
+
+# ----------------------------------------------------- silent and cryptic inputs (issue 24)
+@pytest.mark.parametrize("steps", [-1, 2.5, None, float("inf")])
+def test_sample_episode_names_bad_steps(steps):
+    """steps=-1 returned only the start state; 2.5 gave a TypeError from range()."""
+    pomdp = noisy_treasure_hunt()
+    with pytest.raises(ValueError, match=r"steps must be a non-negative integer"):
+        sample_episode(pomdp, lambda t: 0, steps, seed=0)
+
+
+def test_sample_episode_of_zero_steps_is_the_start_state():
+    states, actions, obs = sample_episode(noisy_treasure_hunt(), lambda t: 0, 0, seed=0)
+    assert len(states) == 1 and actions == obs == []
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, None, "1"])
+def test_sample_episode_names_a_bad_seed(seed):
+    with pytest.raises(ValueError, match=r"seed must be a non-negative integer"):
+        sample_episode(noisy_treasure_hunt(), lambda t: 0, 3, seed=seed)
+
+
+@pytest.mark.parametrize("returned", [9, -1, True, "fly"])
+def test_sample_episode_names_a_policy_returning_no_action(returned):
+    with pytest.raises(ValueError, match=r"policy\(0\) returned"):
+        sample_episode(noisy_treasure_hunt(), lambda t: returned, 3, seed=0)
+
+
+def test_sample_episode_takes_action_labels_from_a_policy():
+    pomdp = noisy_treasure_hunt()
+    _, actions, _ = sample_episode(pomdp, lambda t: "down", 1, seed=0)
+    assert actions == [pomdp.mdp.action_index("down")]
+
+
+@pytest.mark.parametrize(
+    "table, match",
+    [
+        (np.full((4, 2), 0.5), r"shape \(4, 4\)"),
+        (np.full((4, 4), 0.3), "probability distribution over the actions"),
+        ([["a"] * 4] * 4, "array of probabilities or a callable"),
+    ],
+)
+def test_sample_episode_names_a_bad_policy_table(table, match):
+    with pytest.raises(ValueError, match=match):
+        sample_episode(noisy_treasure_hunt(), table, 3, seed=0)
+
+
+@pytest.mark.parametrize("accuracy", ["0.8", True, float("nan"), 1.5, None])
+def test_noisy_treasure_hunt_names_a_bad_accuracy(accuracy):
+    """ "0.8" gave "'<=' not supported between instances of 'float' and 'str'"."""
+    with pytest.raises(ValueError, match=r"accuracy must be a probability in \[0, 1\]"):
+        noisy_treasure_hunt(accuracy)
+
+
+def test_slip_and_dec_tiger_accuracy_are_checked_the_same_way():
+    with pytest.raises(ValueError, match=r"slip must be a probability in \[0, 1\], got '0.2'"):
+        rl.treasure_hunt(slip="0.2")
+    with pytest.raises(ValueError, match=r"accuracy must be a probability in \[0, 1\]"):
+        rl.dec_tiger("0.85")
+    assert noisy_treasure_hunt(np.float32(0.5)).sensor()[0, 0] == 0.5
