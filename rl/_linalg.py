@@ -7,6 +7,9 @@
   worlds indexed row-major have bandwidth = number of columns). For a proper policy, I - gamma P is a
   non-singular M-matrix, so block elimination without pivoting between blocks is stable.
 * :func:`reaches_terminal` finds the states from which the policy reaches a terminal state.
+* :func:`strongly_connected` labels the strongly connected components of a transition graph
+  (iterative Tarjan), so that the recurrent classes of a chain can be told from its transient
+  states.
 """
 
 from __future__ import annotations
@@ -45,6 +48,59 @@ def reaches_terminal(terminal: np.ndarray, rows: np.ndarray, cols: np.ndarray) -
         if np.array_equal(new, reach):
             return reach
         reach = new
+
+
+def strongly_connected(n: int, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """Component label [n] of each node of the directed graph with edges rows[i] -> cols[i].
+
+    Tarjan's algorithm on an explicit stack (no recursion limit), linear in nodes plus edges.
+    Labels are 0, 1, ... in the order components are completed, so every edge between two
+    components goes from a higher label to a lower one or the same (reverse topological order).
+    """
+    order = np.argsort(rows, kind="stable")
+    succ = np.asarray(cols)[order]
+    start = np.searchsorted(np.asarray(rows)[order], np.arange(n + 1))
+    index = np.full(n, -1, dtype=np.int64)
+    low = np.zeros(n, dtype=np.int64)
+    on_stack = np.zeros(n, dtype=bool)
+    label = np.full(n, -1, dtype=np.int64)
+    stack: list[int] = []
+    counter = n_labels = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        work = [(root, int(start[root]))]
+        index[root] = low[root] = counter
+        counter += 1
+        stack.append(root)
+        on_stack[root] = True
+        while work:
+            v, i = work[-1]
+            if i < start[v + 1]:
+                work[-1] = (v, i + 1)
+                w = int(succ[i])
+                if index[w] < 0:
+                    index[w] = low[w] = counter
+                    counter += 1
+                    stack.append(w)
+                    on_stack[w] = True
+                    work.append((w, int(start[w])))
+                elif on_stack[w]:
+                    low[v] = min(low[v], index[w])
+                continue
+            work.pop()
+            if work:
+                u = work[-1][0]
+                low[u] = min(low[u], low[v])
+            if low[v] == index[v]:
+                while True:
+                    w = stack.pop()
+                    on_stack[w] = False
+                    label[w] = n_labels
+                    if w == v:
+                        break
+                n_labels += 1
+    return label
 
 
 def solve_identity_minus(

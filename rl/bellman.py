@@ -53,32 +53,109 @@ def _policy_weights(by_action: ActionMajor, pi: np.ndarray) -> tuple[np.ndarray,
     return w.reshape(A * K, S), by_action.successors.reshape(A * K, S)
 
 
-def states_never_terminating(mdp: TabularMDP, weights: np.ndarray) -> str | None:
-    """The states (up to five, as text) that reach no terminal state taking only the actions with
-    ``weights[s, a] > 0`` ([S, A]); None when every state reaches one."""
+def _never_terminating(
+    mdp: TabularMDP, weights: np.ndarray, any_policy: bool = False
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(never, pays, zero): boolean [S] masks for the actions with ``weights[s, a] > 0``.
+
+    ``never``: the states that reach no terminal state. Under one policy (the chain P_pi) a path
+    from them ends in a closed class of ``never`` (a recurrent class), where it takes every
+    transition infinitely often. ``pays``: the states of ``never`` that reach a closed class
+    holding a transition of non-zero reward R(s', a, s), where the return sum_t R_t does not
+    settle. ``zero``: the states of the closed classes whose rewards are all 0 (return 0).
+
+    With ``any_policy`` (the optimal return; ``weights`` marks every available action) the
+    classes are the maximal end components inside ``never``: sets of states, each with actions
+    that keep the path inside, strongly connected through them. Every policy ends in one, and a
+    policy can stay in one forever taking any of its transitions, so ``pays`` is then the states
+    that can reach an end component holding a rewarded transition.
+    """
     S, A, K = mdp.next_states.shape
-    keep = (weights[:, :, None] * mdp.used_probs) > 0
+    none = np.zeros(S, dtype=bool)
+    keep = (weights[:, :, None] * mdp.used_probs) > 0  # [S, A, K]
     rows = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[keep]
-    reach = _linalg.reaches_terminal(mdp.terminal, rows, mdp.next_states[keep])
-    if reach.all():
-        return None
-    bad = np.flatnonzero(~reach)
+    cols = mdp.next_states[keep]
+    never = ~_linalg.reaches_terminal(mdp.terminal, rows, cols)
+    if not never.any():
+        return never, none, none
+    succ, rew = mdp.next_states, mdp.next_rewards
+    if not any_policy:
+        act = never[:, None] & keep.any(axis=2)  # one chain: every action of pi at once
+        merge = True
+    else:
+        act = never[:, None] & keep.any(axis=2)
+        merge = False
+    state_ok = never.copy()
+    while True:  # prune to the (maximal end / closed) components
+        leaves = (keep & ~state_ok[succ]).any(axis=2)
+        if merge:  # a chain's state leaves when any of its actions does
+            act &= ~leaves.any(axis=1, keepdims=True)
+        else:
+            act &= ~leaves
+        state_ok &= act.any(axis=1)
+        live = keep & act[:, :, None]
+        r = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[live]
+        c = succ[live]
+        label = _linalg.strongly_connected(S, r, c)
+        out = (live & (label[succ] != label[:, None, None])).any(axis=2)
+        if merge:
+            out = out.any(axis=1, keepdims=True) & act
+        new_act = act & ~out
+        new_ok = state_ok & new_act.any(axis=1)
+        if np.array_equal(new_act, act) and np.array_equal(new_ok, state_ok):
+            break
+        act, state_ok = new_act, new_ok
+    live = keep & act[:, :, None]
+    n = int(label.max()) + 1 if S else 0
+    rewarded = np.zeros(n, dtype=bool)
+    r = np.broadcast_to(np.arange(S)[:, None, None], (S, A, K))[live]
+    np.logical_or.at(rewarded, label[r], rew[live] != 0)
+    bad_class = state_ok & rewarded[label]
+    pays = _linalg.reaches_terminal(bad_class, rows, cols) & never
+    zero = state_ok & ~rewarded[label]
+    return never, pays, zero
+
+
+def _state_list(mdp: TabularMDP, mask: np.ndarray) -> str:
+    bad = np.flatnonzero(mask)
     more = f" (and {bad.size - 5} more)" if bad.size > 5 else ""
     return f"{[mdp.states[i] for i in bad[:5]]}{more}"
 
 
-def _check_proper(mdp: TabularMDP, policy: np.ndarray, what: str) -> None:
-    """With gamma = 1 and no horizon, every state must reach a terminal state (Definition 3.5)."""
+def states_never_terminating(mdp: TabularMDP, weights: np.ndarray) -> str | None:
+    """The states (up to five, as text) that reach no terminal state taking only the actions with
+    ``weights[s, a] > 0`` ([S, A]); None when every state reaches one."""
+    never = _never_terminating(mdp, weights)[0]
+    return _state_list(mdp, never) if never.any() else None
+
+
+def _check_proper(
+    mdp: TabularMDP, policy: np.ndarray, what: str, zero_rewards_ok: bool = False
+) -> np.ndarray:
+    """With gamma = 1 and no horizon the return (Definition 3.5) must be defined in every state.
+
+    A state that never reaches a terminal state under the policy ends in a recurrent class and
+    takes each of its transitions infinitely often, so its return sum_t R_t is defined only when
+    every reward of that class is 0 (earlier rewards are finitely many). With
+    ``zero_rewards_ok`` the states of such zero-reward classes are returned as a mask (to be
+    solved as v = 0) and only states that collect non-zero rewards forever are refused; without
+    it (eta of Definition 3.10 is infinite there) every never-terminating state is refused.
+    """
     if mdp.gamma < 1.0:
-        return
-    bad = states_never_terminating(mdp, policy)
-    if bad is not None:
+        return np.zeros(mdp.n_states, dtype=bool)
+    never, pays, zero = _never_terminating(mdp, policy)
+    bad = pays if zero_rewards_ok else never
+    if bad.any():
+        why = "never reach a terminal state"
+        if zero_rewards_ok:
+            why += " and collect non-zero rewards forever"
         raise ValueError(
             f"{what}: gamma = 1 with an infinite horizon, but under this policy the states "
-            f"{bad} never reach a terminal state, so the return (Definition 3.5) is not "
+            f"{_state_list(mdp, bad)} {why}, so the return (Definition 3.5) is not "
             "defined and Bellman's equation has no unique solution; use gamma < 1 or "
             "finite_horizon_values"
         )
+    return zero
 
 
 def bellman_linear_system(mdp: TabularMDP, policy: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +200,9 @@ def policy_evaluation(
     with ``return_sweeps`` it returns (v, number of sweeps).
 
     Raises ValueError when gamma = 1 and some state never reaches a terminal state under the
-    policy (the return of Definition 3.5 is then undefined), naming those states.
+    policy and keeps collecting non-zero rewards (the return of Definition 3.5 is then
+    undefined), naming those states. A state that never terminates but ends in a class whose
+    rewards are all 0 has a finite return (only finitely many non-zero R_t), and gets it.
 
     Example 3.2 (uniform policy, gamma = 1): v(1,1) = -9, v(1,2) = -19/2, v(2,1) = -9/2, v(2,2) = 0.
 
@@ -133,11 +212,11 @@ def policy_evaluation(
     array([-9. , -9.5, -4.5,  0. ])
     >>> policy_evaluation(mdp, uniform_policy(mdp), method="iterative").round(6)
     array([-9. , -9.5, -4.5,  0. ])
-    >>> up = np.zeros((4, 4)); up[:, 0] = 1.0     # always "up": stuck at the top forever
+    >>> up = np.zeros((4, 4)); up[:, 0] = 1.0     # "up": (1,2) slips into the pit, pays, returns
     >>> policy_evaluation(mdp, up)
     Traceback (most recent call last):
     ...
-    ValueError: policy_evaluation: gamma = 1 with an infinite horizon, but under this policy the states [(1, 1), (1, 2)] never reach a terminal state, so the return (Definition 3.5) is not defined and Bellman's equation has no unique solution; use gamma < 1 or finite_horizon_values
+    ValueError: policy_evaluation: gamma = 1 with an infinite horizon, but under this policy the states [(1, 2)] never reach a terminal state and collect non-zero rewards forever, so the return (Definition 3.5) is not defined and Bellman's equation has no unique solution; use gamma < 1 or finite_horizon_values
     """
     pi = check_policy(mdp, policy)
     if method not in ("linear", "iterative"):
@@ -145,12 +224,16 @@ def policy_evaluation(
     if method == "iterative":
         tol = check_positive(tol, "tol")
         max_iter = check_count(max_iter, "max_iter")
-    _check_proper(mdp, pi, "policy_evaluation")
+    zero_forever = _check_proper(mdp, pi, "policy_evaluation", zero_rewards_ok=True)
     r = policy_reward(mdp, pi)
     if method == "linear":
-        rows, cols, vals = _linalg.policy_coo(mdp.next_states, mdp.used_probs, mdp.terminal, pi)
+        # the closed zero-reward classes are solved as absorbing (v = 0): they move only among
+        # themselves, so dropping the columns into them drops their rows too; every other state
+        # is transient, so I - P over them is non-singular
+        absorbing = mdp.terminal | zero_forever
+        rows, cols, vals = _linalg.policy_coo(mdp.next_states, mdp.used_probs, absorbing, pi)
         v = _linalg.solve_identity_minus(mdp.n_states, rows, cols, vals, mdp.gamma, r)
-        v[mdp.terminal] = 0.0
+        v[absorbing] = 0.0
         return v
     w, succ = _policy_weights(mdp.by_action, pi)
     g = mdp.gamma

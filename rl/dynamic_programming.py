@@ -17,7 +17,13 @@ from __future__ import annotations
 import numpy as np
 
 from rl._checks import check_count, check_positive
-from rl.bellman import action_values, expected_next, policy_evaluation, states_never_terminating
+from rl.bellman import (
+    _never_terminating,
+    _state_list,
+    action_values,
+    expected_next,
+    policy_evaluation,
+)
 from rl.mdp import TabularMDP
 from rl.tabular_policies import greedy_policy, uniform_policy
 
@@ -58,15 +64,23 @@ def policy_iteration(
 
 
 def _check_terminal_reachable(mdp: TabularMDP) -> None:
-    """With gamma = 1 every state must reach a terminal state under some policy (Def. 3.5)."""
+    """With gamma = 1 the optimal return (Definition 3.5) must be defined in every state.
+
+    From a state where no policy reaches a terminal state, every policy ends in an end component
+    of those states (a set it can stay in forever). Where the end components pay only 0, every
+    return is finite. A policy can stay in an end component with a non-zero reward and collect
+    it forever, so its return may diverge: the states that can reach one are refused
+    (conservatively: an end component whose rewards are negative and avoidable is refused too).
+    """
     if mdp.gamma < 1.0:
         return
-    bad = states_never_terminating(mdp, np.ones(mdp.next_states.shape[:2]))  # any action
-    if bad is not None:
+    _, pays, _ = _never_terminating(mdp, np.ones(mdp.next_states.shape[:2]), any_policy=True)
+    if pays.any():
         raise ValueError(
-            f"value_iteration: gamma = 1 with an infinite horizon, but from the states {bad} "
-            "no policy reaches a terminal state, so their return (Definition 3.5) is not "
-            "defined and value iteration would not converge; use gamma < 1"
+            f"value_iteration: gamma = 1 with an infinite horizon, but from the states "
+            f"{_state_list(mdp, pays)} no policy reaches a terminal state and non-zero rewards "
+            "can be collected forever, so their return (Definition 3.5) is not defined and value "
+            "iteration would not converge; use gamma < 1"
         )
 
 
@@ -82,8 +96,9 @@ def value_iteration(
     Vectorised over states and actions: one sweep is a gather ``v[next_states]`` on the
     [S, A, K] successor arrays. With ``return_sweeps`` also returns the number of sweeps. Raises
     RuntimeError if it has not converged after ``max_iter`` sweeps (possible with gamma = 1).
-    With gamma = 1, a state from which no policy reaches a terminal state is a ValueError before
-    any sweep (its return, Definition 3.5, is undefined), as in :func:`rl.policy_evaluation`.
+    With gamma = 1, a state from which no policy reaches a terminal state and where non-zero
+    rewards can be collected forever is a ValueError before any sweep (its return, Definition
+    3.5, is undefined), as in :func:`rl.policy_evaluation`; where every reward is 0, v* = 0.
 
     >>> from rl import treasure_hunt
     >>> v, pi = value_iteration(treasure_hunt())

@@ -98,6 +98,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -174,6 +175,10 @@ class PPOConfig:
         for name in ("anneal_lr", "clip_vloss", "norm_adv", "normalize_rewards"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        for f in dataclasses.fields(self):  # numpy scalars stored as Python numbers (asdict, JSON)
+            value = getattr(self, f.name)
+            if isinstance(value, np.integer | np.floating):
+                object.__setattr__(self, f.name, value.item())
 
 
 class NonFiniteLossError(RuntimeError):
@@ -181,7 +186,8 @@ class NonFiniteLossError(RuntimeError):
 
 
 def _is_number(x: Any) -> bool:
-    return isinstance(x, int | float) and not isinstance(x, bool)
+    """A real number: Python or numpy (``np.float32(3e-4)``, ``np.int64(2)``), not a bool."""
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
 
 
 def _check_int(n: Any, name: str, minimum: int = 1) -> int:

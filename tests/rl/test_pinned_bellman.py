@@ -85,13 +85,13 @@ def test_messages():
 
 
 def test_the_improper_policy_message_lists_five_states_and_counts_the_rest():
-    mdp = GridWorld(3, 4, goals=[(2, 3)], slip=0.0, gamma=1.0).mdp
+    mdp = GridWorld(3, 4, goals=[(2, 3)], slip=0.0, step_reward=-1.0, gamma=1.0).mdp
     up = np.zeros((mdp.n_states, 4))
-    up[:, 0] = 1.0  # 11 states, none reaching the goal
+    up[:, 0] = 1.0  # 11 states, none reaching the goal, each paying -1 a step forever
     message = (
         "policy_evaluation: gamma = 1 with an infinite horizon, but under this policy the states "
-        "[(0, 0), (0, 1), (0, 2), (0, 3), (1, 0)] (and 6 more) never reach a terminal state, so "
-        "the return (Definition 3.5) is not defined and Bellman's equation has no unique "
+        "[(0, 0), (0, 1), (0, 2), (0, 3), (1, 0)] (and 6 more) never reach a terminal state and "
+        "collect non-zero rewards forever, so the return (Definition 3.5) is not defined and Bellman's equation has no unique "
         "solution; use gamma < 1 or finite_horizon_values"
     )
     with pytest.raises(ValueError, match=exactly(message)):

@@ -90,15 +90,20 @@ def test_messages():
         rl.value_iteration(mdp, tol=0)
     T = np.zeros((3, 1, 3))
     T[0, 0, 0] = T[1, 0, 2] = 1.0  # state 0 loops forever
-    stuck = TabularMDP(T, np.zeros((3, 1, 3)), [1.0, 0, 0], 1.0, terminal=[False, False, True])
+    R = np.zeros((3, 1, 3))
+    R[0, 0, 0] = -1.0  # and pays -1 on each loop: its return diverges
+    stuck = TabularMDP(T, R, [1.0, 0, 0], 1.0, terminal=[False, False, True])
     message = (
         "value_iteration: gamma = 1 with an infinite horizon, but from the states [0] no policy "
-        "reaches a terminal state, so their return (Definition 3.5) is not defined and value "
-        "iteration would not converge; use gamma < 1"
+        "reaches a terminal state and non-zero rewards can be collected forever, so their return "
+        "(Definition 3.5) is not defined and value iteration would not converge; use gamma < 1"
     )
     with pytest.raises(ValueError, match=exactly(message)):
         rl.value_iteration(stuck)
-    np.testing.assert_array_equal(rl.value_iteration(stuck.with_gamma(0.9))[0], np.zeros(3))
+    # v(0) = -1 / (1 - 0.5); value iteration stops within tol gamma / (1 - gamma) = 1e-10
+    np.testing.assert_allclose(
+        rl.value_iteration(stuck.with_gamma(0.5))[0], [-2.0, 0, 0], atol=1e-9
+    )
 
 
 def test_policy_iteration_needs_two_iterations_to_see_a_stable_policy():

@@ -1412,3 +1412,21 @@ def test_a_flag_of_the_wrong_shape_is_named_in_the_error(flag):
         ValueError, match=rf"^{flag} has shape \(2, 1\); it must be the reward shape \(2,\)"
     ):
         ppo.collect()
+
+
+def test_config_takes_numpy_scalars_and_stores_python_numbers():
+    """rl/_checks.py says numpy scalars are accepted; np.float32 learning rates were refused."""
+    import dataclasses
+    import json
+
+    cfg = PPOConfig(
+        learning_rate=np.float32(3e-4), gamma=np.float64(0.9), n_steps=np.int64(8),
+        target_kl=np.float32(0.02), ent_coef=np.float32(0.0),
+    )  # fmt: skip
+    assert cfg.learning_rate == float(np.float32(3e-4)) and type(cfg.learning_rate) is float
+    assert type(cfg.gamma) is float and type(cfg.n_steps) is int
+    json.dumps(dataclasses.asdict(cfg))  # what a checkpoint's run.json holds
+    for bad in (np.bool_(True), np.float32("nan"), np.float32(-1.0)):
+        message = f"learning_rate must be a positive finite number, got {bad!r}"
+        with pytest.raises(ValueError, match=exactly(message)):
+            PPOConfig(learning_rate=bad)

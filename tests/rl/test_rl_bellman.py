@@ -125,11 +125,21 @@ def test_banded_solver_on_a_large_grid_matches_dense_solve():
 
 def test_gamma_one_with_a_policy_that_never_terminates_is_refused():
     mdp = rl.treasure_hunt()
+    up = np.zeros((4, 4))
+    up[:, 0] = 1.0  # always "up": the pit (1,2) keeps paying -5 a step
+    for method in ("linear", "iterative"):
+        with pytest.raises(
+            ValueError,
+            match=r"states \[\(1, 2\)\] never reach a terminal state and collect non-zero",
+        ):
+            rl.policy_evaluation(mdp, up, method=method)
     pi = np.zeros((4, 4))
     pi[:, 2] = 1.0  # always "left": (1,1) stays, (1,2) -> (1,1) mostly, (2,1) stays
+    # it never terminates, but ends where every reward is 0: the return is finite (issue 24)
     for method in ("linear", "iterative"):
-        with pytest.raises(ValueError, match=r"never reach a terminal state"):
-            rl.policy_evaluation(mdp, pi, method=method)
+        v = rl.policy_evaluation(mdp, pi, method=method)
+        np.testing.assert_allclose(v, rl.finite_horizon_values(mdp, pi, horizon=200), atol=1e-9)
+    # eta (expected visits) is still infinite there
     with pytest.raises(ValueError, match="never reach"):
         rl.on_policy_distribution(mdp, pi)
     # with discounting the same policy is fine, and its values are 0 except for the pit
@@ -202,3 +212,81 @@ def test_shared_successor_fast_path_matches_the_generic_path(actions):
         rl.policy_evaluation(fast, pi),
         atol=1e-9,
     )
+
+
+# ------------------------------------------- gamma = 1 without termination (issue 24)
+def loop_mdp():
+    """The issue's case: two states swapping forever, no terminal state, every reward 0."""
+    T = np.zeros((2, 2, 2))
+    T[0, :, 1] = T[1, :, 0] = 1.0
+    return rl.TabularMDP(T, np.zeros((2, 2, 2)), [1.0, 0.0], gamma=1.0)
+
+
+def test_gamma_one_with_all_rewards_zero_is_accepted():
+    """Every return is 0, so every value is 0; this was refused as undefined."""
+    mdp = loop_mdp()
+    for method in ("linear", "iterative"):
+        np.testing.assert_array_equal(
+            rl.policy_evaluation(mdp, rl.uniform_policy(mdp), method=method), [0.0, 0.0]
+        )
+    for solve in (rl.value_iteration, rl.policy_iteration):
+        np.testing.assert_array_equal(solve(mdp)[0], [0.0, 0.0])
+
+
+def test_gamma_one_refuses_only_the_classes_that_keep_paying():
+    """State 0 pays 3 once into a zero loop {1, 2}; state 3 loops paying 1: only 3 is named."""
+    T = np.zeros((4, 1, 4))
+    T[0, 0, 1] = T[1, 0, 2] = T[2, 0, 1] = T[3, 0, 3] = 1.0
+    R = np.zeros((4, 1, 4))
+    R[0, 0, 1] = 3.0
+    R[3, 0, 3] = 1.0
+    mdp = rl.TabularMDP(T, R, [1.0, 0, 0, 0], gamma=1.0)
+    with pytest.raises(ValueError, match=r"the states \[3\] never reach a terminal state and"):
+        rl.policy_evaluation(mdp, np.ones((4, 1)))
+    with pytest.raises(ValueError, match=r"from the states \[3\] no policy reaches"):
+        rl.value_iteration(mdp)
+    R[3, 0, 3] = 0.0
+    fine = rl.TabularMDP(T, R, [1.0, 0, 0, 0], gamma=1.0)
+    np.testing.assert_array_equal(rl.policy_evaluation(fine, np.ones((4, 1))), [3.0, 0, 0, 0])
+    np.testing.assert_array_equal(rl.value_iteration(fine)[0], [3.0, 0, 0, 0])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_gamma_one_values_with_zero_reward_classes_equal_long_finite_horizons(seed):
+    """Random MDPs whose only recurrent class (states 0, 1) pays 0: v_pi is the limit of the
+    finite-horizon values, which the transient states reach geometrically (mass >= 0.3 a step
+    flows into the class, so 0.7^300 < 1e-46 is left after 300 steps)."""
+    rng = np.random.default_rng(seed)
+    S, A = 6, 3
+    T = rng.dirichlet(np.ones(S), size=(S, A)) * 0.7
+    T[:, :, 0] += 0.3
+    T[0] = T[1] = 0.0
+    T[0, :, 1] = T[1, :, 0] = 1.0  # 0 <-> 1 forever
+    R = rng.uniform(-1, 1, size=(S, A, S))
+    R[:2] = 0.0
+    mdp = rl.TabularMDP(T, R, np.full(S, 1 / S), gamma=1.0)
+    pi = rng.dirichlet(np.ones(A), size=S)
+    want = rl.finite_horizon_values(mdp, pi, horizon=300)
+    for method in ("linear", "iterative"):
+        np.testing.assert_allclose(rl.policy_evaluation(mdp, pi, method=method), want, atol=1e-8)
+    v_star, _ = rl.value_iteration(mdp)
+    v_pi, _ = rl.policy_iteration(mdp)
+    np.testing.assert_allclose(v_star, v_pi, atol=1e-7)
+    assert (v_star >= rl.policy_evaluation(mdp, pi) - 1e-7).all()
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_strongly_connected_components_are_mutual_reachability(seed):
+    from rl._linalg import strongly_connected
+
+    rng = np.random.default_rng(seed)
+    n = 12
+    adj = rng.random((n, n)) < 0.12
+    rows, cols = np.nonzero(adj)
+    label = strongly_connected(n, rows, cols)
+    reach = adj | np.eye(n, dtype=bool)
+    for _ in range(n):
+        reach = reach | ((reach.astype(int) @ reach.astype(int)) > 0)
+    np.testing.assert_array_equal(label[:, None] == label[None, :], reach & reach.T)
+    # labels in reverse topological order: an edge never climbs to a higher label
+    assert (label[rows] >= label[cols]).all()
