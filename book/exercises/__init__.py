@@ -10,7 +10,11 @@ that raise ``NotImplementedError`` until filled in. Edit the starter in place, t
 
 A check imports the starter, calls its functions, and compares them with an oracle in the project
 (``rl.policy_evaluation``, ``pgm.markov_properties``, ``flocking.metrics`` ...): it prints either
-what is wrong — which value, expected and got, and a hint — or what the exercise has shown. Reference
+what is wrong — which value, expected and got, and a hint — or what the exercise has shown. The
+student's code runs in a child process of its own (:mod:`book.exercises._sandbox`), in a fresh
+temporary working directory and under a time limit (``--timeout``, 60 s by default): an endless
+loop, ``sys.exit`` / ``os._exit``, a signal, or a deleted repository file is a named failure,
+never a pass. Reference
 solutions live apart, in ``book/exercises/solutions/``.
 
 Adding an exercise: write the reference solution (``solutions/exN_M_<name>.py``, ``# %%`` cells, a
@@ -30,11 +34,17 @@ raising ``Wrong(what, expected, got, hint)``; register it below; and plant a wro
 from __future__ import annotations
 
 import importlib
+import json
+import os
+import signal
+import subprocess
 import sys
+import tempfile
 from dataclasses import dataclass
+from pathlib import Path
 from types import ModuleType
 
-from book.exercises._checking import CheckFailure, StudentError, shown_path
+from book.exercises._checking import ROOT, CheckFailure, StudentError, shown_path
 
 
 @dataclass(frozen=True)
@@ -70,7 +80,9 @@ class Exercise:
 
 @dataclass(frozen=True)
 class Result:
-    """What ``check`` reports: ``status`` is "passed", "wrong", "not started" or "error"."""
+    """What ``check`` reports: ``status`` is "passed", "wrong", "not started" or "error", or for a
+    check run in its own process (:func:`run_check`) "timed out", "exited early", "killed" or
+    "deleted files"."""
 
     exercise: Exercise
     status: str
@@ -249,9 +261,132 @@ def run_module(exercise: Exercise, module: ModuleType) -> Result:
     return Result(exercise, "passed", note or "")
 
 
-def run_check(exercise_id: str, solution: bool = False) -> Result:
-    """Import the starter (or the reference solution) of an exercise and run its check."""
+DEFAULT_TIMEOUT_S = 60.0  # a check's time limit (the slowest reference takes a few seconds)
+
+# What a check must leave alone: the project's files (runs/ and results/ are written by training).
+GUARDED = ("book", "pgm", "rl", "flocking", "gibbs_marl", "tests")
+
+
+def _module_file(exercise: Exercise, solution: bool) -> Path:
+    """The file the check imports: the starter, or with ``solution`` the reference."""
+    return ROOT / (exercise.solution_path if solution else exercise.path)
+
+
+def _guarded_files() -> set[str]:
+    """The repository's files a check must not delete (relative paths; caches left out)."""
+    found = {p.name for p in ROOT.iterdir() if p.is_file() and not p.name.startswith(".")}
+    for top in GUARDED:
+        for dirpath, dirnames, filenames in os.walk(ROOT / top):
+            dirnames[:] = [d for d in dirnames if not d.startswith((".", "__pycache__"))]
+            rel = Path(dirpath).relative_to(ROOT)
+            found.update((rel / f).as_posix() for f in filenames if not f.endswith(".pyc"))
+    return found
+
+
+def _signal_name(returncode: int) -> str:
+    try:
+        return signal.Signals(-returncode).name
+    except ValueError:
+        return f"signal {-returncode}"
+
+
+def run_check(
+    exercise_id: str,
+    solution: bool = False,
+    timeout: float = DEFAULT_TIMEOUT_S,
+    isolate: bool = True,
+) -> Result:
+    """Import the starter (or the reference solution) of an exercise and run its check.
+
+    With ``isolate`` (the default, and what ``python -m book.exercises check`` does) the student's
+    module is imported and checked in a child process (:mod:`book.exercises._sandbox`) whose
+    working directory is a fresh temporary one, stopped after ``timeout`` seconds. A pass is
+    reported only when the child wrote the check's result and exited cleanly; otherwise the
+    status names what happened: ``"timed out"`` (an endless loop), ``"exited early"``
+    (``sys.exit`` or ``os._exit`` before the check returned), ``"killed"`` (a signal), and
+    ``"deleted files"`` when a file of the repository is gone afterwards. Without ``isolate``
+    the check runs in this process (the tests' fast path for trusted files).
+    """
     exercise = get(exercise_id)
+    if not isolate:
+        return _run_here(exercise, solution)
+    if not (isinstance(timeout, int | float) and not isinstance(timeout, bool) and timeout > 0):
+        raise ValueError(f"timeout must be a positive number of seconds, got {timeout!r}")
+    path = _module_file(exercise, solution)
+    before = _guarded_files()
+    with tempfile.TemporaryDirectory(prefix=f"exercise-{exercise.id}-") as work:
+        out = Path(work) / "result.json"
+        cwd = Path(work) / "cwd"
+        cwd.mkdir()
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            [str(ROOT)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+        )
+        cmd = [
+            sys.executable,
+            "-m",
+            "book.exercises._sandbox",
+            exercise.id,
+            str(path),
+            _module_name(exercise, solution),
+            str(out),
+        ]
+        proc = subprocess.Popen(cmd, cwd=cwd, env=env, start_new_session=True)
+        try:
+            code = proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)  # the child and anything it started
+            proc.wait()
+            return Result(
+                exercise,
+                "timed out",
+                f"the check did not finish within {timeout:g} s (the time limit; --timeout "
+                "changes it): is there an endless loop in your code?",
+            )
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+        try:
+            os.killpg(proc.pid, signal.SIGKILL)  # processes the student's code left behind
+        except (ProcessLookupError, PermissionError):
+            pass
+        result = json.loads(out.read_text()) if out.exists() else None
+    gone = sorted(before - _guarded_files())
+    if gone:
+        more = f" (and {len(gone) - 5} more)" if len(gone) > 5 else ""
+        return Result(
+            exercise,
+            "deleted files",
+            f"the check ran, but files of the repository are gone afterwards: "
+            f"{', '.join(gone[:5])}{more}; restore them (git checkout -- FILE) and keep your code "
+            "to its own working directory",
+        )
+    if code < 0:
+        return Result(
+            exercise,
+            "killed",
+            f"the check's process was killed by {_signal_name(code)} before it finished",
+        )
+    if result is None or not result.get("completed"):
+        return Result(
+            exercise,
+            "exited early",
+            f"the check's process ended with exit code {code} before the check finished (does "
+            "your code call sys.exit or os._exit?): a check passes only when every one of its "
+            "calls has returned",
+        )
+    if code != 0:
+        return Result(
+            exercise,
+            "exited early",
+            f"the check finished, but its process then exited with code {code}",
+        )
+    return Result(exercise, str(result["status"]), str(result["message"]))
+
+
+def _run_here(exercise: Exercise, solution: bool) -> Result:
+    """The check in this process (no time limit, no isolation)."""
     path = exercise.solution_path if solution else exercise.path
     try:
         module = load(exercise, solution)
@@ -273,4 +408,13 @@ def get(exercise_id: str) -> Exercise:
         ) from None
 
 
-__all__ = ["EXERCISES", "Exercise", "Result", "get", "load", "run_check", "run_module"]
+__all__ = [
+    "DEFAULT_TIMEOUT_S",
+    "EXERCISES",
+    "Exercise",
+    "Result",
+    "get",
+    "load",
+    "run_check",
+    "run_module",
+]

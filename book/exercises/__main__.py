@@ -1,6 +1,8 @@
 """``python -m book.exercises list`` and ``python -m book.exercises check N [--solution]``.
 
 ``check`` exits 0 when the exercise passes and 1 otherwise, printing in plain words what is wrong.
+The student's code runs in a child process of its own, in a temporary working directory, and is
+stopped after ``--timeout`` seconds (default 60).
 """
 
 from __future__ import annotations
@@ -9,7 +11,18 @@ import argparse
 import sys
 import textwrap
 
-from book.exercises import EXERCISES, get, run_check
+from book.exercises import DEFAULT_TIMEOUT_S, EXERCISES, get, run_check
+
+
+def _seconds(text: str) -> float:
+    """--timeout: a positive finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = float("nan")
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {text!r}")
+    return value
 
 
 def list_exercises() -> str:
@@ -35,6 +48,12 @@ def main(argv: list[str] | None = None) -> int:
     check.add_argument(
         "--solution", action="store_true", help="check the reference solution instead"
     )
+    check.add_argument(
+        "--timeout",
+        type=_seconds,
+        default=DEFAULT_TIMEOUT_S,
+        help=f"stop the check after this many seconds (default {DEFAULT_TIMEOUT_S:g})",
+    )
     args = parser.parse_args(argv)
     if args.command == "list":
         print(list_exercises())
@@ -44,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as err:
         print(err)
         return 1
-    result = run_check(args.id, solution=args.solution)
+    result = run_check(args.id, solution=args.solution, timeout=args.timeout)
     print(result)
     return 0 if result.passed else 1
 

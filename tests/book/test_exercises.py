@@ -31,7 +31,7 @@ def test_every_chapter_with_code_has_two_to_four_exercises():
 
 @pytest.mark.parametrize("exercise_id", IDS)
 def test_reference_solution_passes(exercise_id):
-    result = run_check(exercise_id, solution=True)
+    result = run_check(exercise_id, solution=True)  # in its own process, as `make exercise` runs
     assert result.passed, str(result)
     assert result.message  # it says what the exercise has shown
 
@@ -39,7 +39,7 @@ def test_reference_solution_passes(exercise_id):
 @pytest.mark.parametrize("exercise_id", IDS)
 def test_untouched_starter_says_not_started(exercise_id):
     e = EXERCISES[exercise_id]
-    result = run_check(exercise_id)
+    result = run_check(exercise_id, isolate=False)  # the in-process path (the child's is above)
     assert result.status == "not started", str(result)
     assert result.message.startswith(
         f"not started yet: fill in the gap marked TODO in {e.path} (function "
@@ -343,13 +343,15 @@ def test_student_exception_is_one_line_with_file_and_line():
     )
 
 
-def test_syntax_error_in_a_starter_is_reported_with_its_line(tmp_path, monkeypatch):
+@pytest.mark.parametrize("isolate", [True, False])
+def test_syntax_error_in_a_starter_is_reported_with_its_line(tmp_path, monkeypatch, isolate):
     import book.exercises as ex
 
     (tmp_path / "ex_broken.py").write_text("x = 1\ndef f(:\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setattr(ex, "_module_name", lambda exercise, solution: "ex_broken")
-    result = run_check("3.1")
+    monkeypatch.setattr(ex, "_module_file", lambda exercise, solution: tmp_path / "ex_broken.py")
+    result = run_check("3.1", isolate=isolate)
     assert result.status == "error"
     assert re.search(r"ex_broken\.py:2: SyntaxError: ", result.message), result.message
 
@@ -384,3 +386,139 @@ def test_check_exit_codes_and_messages(capsys):
     assert capsys.readouterr().out.startswith(
         "no exercise '7.7'; the exercises are " + ", ".join(EXERCISES)
     )
+
+
+# ------------------------------------------- student code in a process of its own (issue 24)
+
+SOLUTION_3_1 = (ROOT / EXERCISES["3.1"].solution_path).read_text()
+
+
+def _student(tmp_path, monkeypatch, text: str) -> Path:
+    """Make ``text`` the file that exercise 3.1's check imports; returns its path."""
+    import book.exercises as ex
+
+    path = tmp_path / "student" / "ex3_1_second_pit.py"
+    path.parent.mkdir(exist_ok=True)
+    path.write_text(text)
+    monkeypatch.setattr(ex, "_module_file", lambda exercise, solution: path)
+    return path
+
+
+def test_the_solution_copied_elsewhere_passes_in_its_own_process(tmp_path, monkeypatch):
+    _student(tmp_path, monkeypatch, SOLUTION_3_1)
+    assert run_check("3.1").passed
+
+
+def test_an_endless_loop_is_stopped_and_named(tmp_path, monkeypatch):
+    """``while True: pass`` hung the check forever."""
+    _student(tmp_path, monkeypatch, "while True:\n    pass\n")
+    result = run_check("3.1", timeout=1)
+    assert result.status == "timed out" and not result.passed
+    assert result.message.startswith("the check did not finish within 1 s (the time limit;")
+
+
+def test_an_endless_loop_inside_a_checked_function_is_stopped(tmp_path, monkeypatch):
+    text = SOLUTION_3_1 + "\n\ndef second_pit_mdp():\n    while True:\n        pass\n"
+    _student(tmp_path, monkeypatch, text)
+    assert run_check("3.1", timeout=2).status == "timed out"
+
+
+@pytest.mark.parametrize("where", ["import", "check"])
+def test_sys_exit_zero_is_not_a_pass(tmp_path, monkeypatch, where):
+    """``sys.exit(0)`` gave exit code 0 and no output, which `make exercise` took as a pass."""
+    if where == "import":
+        text = "import sys\nsys.exit(0)\n"
+        line = 2
+    else:
+        text = SOLUTION_3_1 + "\n\ndef second_pit_mdp():\n    import sys\n    sys.exit(0)\n"
+        line = text.count("\n")
+    path = _student(tmp_path, monkeypatch, text)
+    result = run_check("3.1")
+    assert result.status == "exited early" and not result.passed
+    assert result.message.startswith(f"your code called sys.exit(0) at {path}:{line} before")
+
+
+@pytest.mark.parametrize("where", ["import", "check"])
+def test_os_exit_zero_is_not_a_pass(tmp_path, monkeypatch, where):
+    if where == "import":
+        text = "import os\nos._exit(0)\n"
+    else:
+        text = SOLUTION_3_1 + "\n\ndef second_pit_mdp():\n    import os\n    os._exit(0)\n"
+    _student(tmp_path, monkeypatch, text)
+    result = run_check("3.1")
+    assert result.status == "exited early" and not result.passed
+    assert result.message.startswith(
+        "the check's process ended with exit code 0 before the check finished (does your code "
+        "call sys.exit or os._exit?)"
+    )
+
+
+def test_a_clean_exit_is_needed_after_the_check_too(tmp_path, monkeypatch):
+    text = "import atexit, os\natexit.register(lambda: os._exit(3))\n" + SOLUTION_3_1
+    _student(tmp_path, monkeypatch, text)
+    result = run_check("3.1")
+    assert result.status == "exited early"
+    assert result.message == "the check finished, but its process then exited with code 3"
+
+
+@pytest.mark.parametrize("sig", ["SIGKILL", "SIGTERM", "SIGSEGV"])
+def test_a_signal_is_named(tmp_path, monkeypatch, sig):
+    _student(tmp_path, monkeypatch, f"import os, signal\nos.kill(os.getpid(), signal.{sig})\n")
+    result = run_check("3.1")
+    assert result.status == "killed" and not result.passed
+    assert result.message == f"the check's process was killed by {sig} before it finished"
+
+
+def test_student_code_runs_in_a_working_directory_of_its_own(tmp_path, monkeypatch):
+    """A relative path no longer reaches the repository (the checker's working directory)."""
+    here = tmp_path / "repo"
+    here.mkdir()
+    (here / "victim.txt").write_text("keep me")
+    monkeypatch.chdir(here)
+    text = "import os\nopen('scratch.txt', 'w').close()\nos.remove('victim.txt')\n" + SOLUTION_3_1
+    _student(tmp_path, monkeypatch, text)
+    result = run_check("3.1")
+    assert result.status == "error" and not result.passed
+    assert result.message.startswith("your code raised FileNotFoundError:")
+    assert (here / "victim.txt").read_text() == "keep me"
+    assert not (here / "scratch.txt").exists()
+
+
+def test_a_deleted_repository_file_is_named(tmp_path, monkeypatch):
+    """A student file that deletes a repository file was "passed"."""
+    import book.exercises as ex
+
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    for name in ("victim.txt", "other.txt"):
+        (repo / name).write_text("x")
+    monkeypatch.setattr(ex, "_guarded_files", lambda: {p.name for p in repo.iterdir()})
+    text = f"import os\nos.remove({str(repo / 'victim.txt')!r})\n" + SOLUTION_3_1
+    _student(tmp_path, monkeypatch, text)
+    result = run_check("3.1")
+    assert result.status == "deleted files" and not result.passed
+    assert result.message.startswith(
+        "the check ran, but files of the repository are gone afterwards: victim.txt; restore"
+    )
+
+
+def test_the_guarded_files_are_the_projects():
+    import book.exercises as ex
+
+    files = ex._guarded_files()
+    assert {"README.md", "pyproject.toml", "book/exercises/__init__.py", "pgm/factor.py"} <= files
+    assert not any("__pycache__" in f or f.startswith(("runs/", ".venv/")) for f in files)
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "abc", "inf", "nan"])
+def test_the_timeout_option_is_checked(bad, capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["check", "3.1", "--timeout", bad])
+    assert exit_info.value.code == 2
+    assert "--timeout: must be a positive number of seconds" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, True, "60", float("nan")])
+def test_run_check_names_a_bad_timeout(bad):
+    with pytest.raises(ValueError, match="timeout must be a positive number of seconds"):
+        run_check("3.1", timeout=bad)
