@@ -36,6 +36,16 @@ a mask so batches stay tensors: ``ego`` [E, N, 8] = (p_i, v_i, p_c, v_c); ``neig
 π(·|o_j,t) ``[E, N, |A|]`` to pass on as the next A_j; without them the taken action's one-hot is
 used. After a reset A_j is uniform (there is no previous action; zeros for continuous actions).
 
+Residual actions (``base=`` a classical controller, `flocking.controllers`; issue 21): the action
+is a correction δ_i added to the controller's acceleration b_i, bounded and clipped::
+
+    a_i = clip(b_i + clip(δ_i, −β, β), −3, 3),     β = ``residual_bound`` (default 1)
+
+so δ = 0 is the controller itself (a residual policy, Silver et al. 2018). b_i is computed from
+the state each observation describes, and the vector observation carries it:
+``[E, N, 6 + l + 2]`` = (p_i, v_i, p_i − p_c, o_io, b_i). Continuous actions and the vector
+observation only.
+
 Spaces (Gymnasium): ``single_action_space`` / ``single_observation_space`` describe ONE robot
 (``Box(−3, 3, (2,))`` or ``Discrete(|A|)``; ``Box(6 + l,)`` or a ``Dict`` of the shapes above less
 the batch dimensions) — the spaces of the PettingZoo view; ``action_space`` / ``observation_space``
@@ -165,6 +175,9 @@ class FlockingEnv:
         coefficients: ``flocking.energies.GibbsCoefficients`` for ``reward="gibbs"``.
         actions: ``"continuous"`` or ``"discrete"``; default: the scheme's (``scheme.actions``).
         observations: ``"vector"`` or ``"neighbourhood"``; default: the scheme's.
+        base: a controller (``flocking.controllers.Controller``) whose action the policy's
+            corrects (residual actions, see the module docstring); None: plain actions.
+        residual_bound: β, the bound of each component of the correction (``base`` only).
     """
 
     metadata: dict[str, Any] = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -179,6 +192,8 @@ class FlockingEnv:
         coefficients: GibbsCoefficients | None = None,
         actions: str | None = None,
         observations: str | None = None,
+        base: Any = None,
+        residual_bound: float = 1.0,
     ) -> None:
         if config is not None and not isinstance(config, FlockingConfig):
             raise TypeError(
@@ -213,6 +228,22 @@ class FlockingEnv:
                 f"observations must be one of {OBSERVATIONS}, got {self.observation_kind!r}"
             )
         self.discrete = self.action_set == "discrete"  # the finite action set A_i of §5.2.1
+        if base is not None:
+            if not callable(base):
+                raise TypeError(f"base must be a controller (callable), got {type(base).__name__}")
+            if self.discrete or self.observation_kind != "vector":
+                raise ValueError(
+                    "residual actions (base=...) need actions='continuous' and "
+                    f"observations='vector', got {self.action_set!r} and {self.observation_kind!r}"
+                )
+            bound = residual_bound
+            if isinstance(bound, bool) or not isinstance(bound, int | float | np.floating):
+                raise ValueError(f"residual_bound must be a number > 0, got {bound!r}")
+            if not (np.isfinite(bound) and bound > 0):
+                raise ValueError(f"residual_bound must be finite and > 0, got {bound!r}")
+        self.base = base
+        self.residual_bound = float(residual_bound)
+        self._base_action: Tensor | None = None  # b_i of the state the last observation shows
         cfg = self.config
         self.n_agents = cfg.n_agents
         self.n_actions = cfg.n_gibbs_actions
@@ -268,6 +299,9 @@ class FlockingEnv:
         else:
             low = np.concatenate([np.full(6, -inf), np.zeros(l)]).astype(np.float32)
             high = np.concatenate([np.full(6, inf), np.full(l, cfg.lidar_range)]).astype(np.float32)
+            if self.base is not None:  # the controller's action b_i, in the action bound
+                low = np.concatenate([low, np.full(2, -b, np.float32)])
+                high = np.concatenate([high, np.full(2, b, np.float32)])
             self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         # The batched spaces are built on first use (the `action_space` / `observation_space`
         # properties): Gymnasium's batch_space stores full-size low/high bounds, 200 MB for the
@@ -361,7 +395,13 @@ class FlockingEnv:
         assert self._lidar is not None
         if self.observation_kind == "vector":
             rel = w.positions - w.target_pos.unsqueeze(1)
-            return torch.cat((w.positions, w.velocities, rel, self._lidar), dim=-1)
+            parts = [w.positions, w.velocities, rel, self._lidar]
+            if self.base is not None:
+                b = self.config.action_bound
+                base = self.base(w.positions, w.velocities, w.obstacles, w.target_pos, w.target_vel)
+                self._base_action = base.to(self.device, torch.float32).clamp(-b, b)
+                parts.append(self._base_action)
+            return torch.cat(parts, dim=-1)
         E, N, K = self.n_envs, self.config.n_agents, self.max_neighbours
         ego = torch.cat(
             (
@@ -457,7 +497,11 @@ class FlockingEnv:
             if not bool(torch.isfinite(actions).all()):
                 raise ValueError("actions contain NaN or infinite values")
             b = self.config.action_bound
-            return actions.to(self.device, torch.float32).clamp(-b, b)
+            a = actions.to(self.device, torch.float32)
+            if self.base is not None:  # a_i = b_i + clip(δ_i, −β, β)
+                assert self._base_action is not None
+                a = self._base_action + a.clamp(-self.residual_bound, self.residual_bound)
+            return a.clamp(-b, b)
         self._check_indices(actions)
         idx = actions.to(self.device, torch.long)
         if bool(((idx < 0) | (idx >= self.n_actions)).any()):

@@ -17,14 +17,17 @@ import argparse
 import sys
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import torch
 
 from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
 from flocking.evaluation import (
     EVALUATION_SEED,
+    VALIDATION_SEED,
     Evaluation,
     PolicyActor,
+    compare,
     evaluate,
     evaluate_controllers,
     format_table,
@@ -42,19 +45,38 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
     sampling realises their average over steps (in our runs argmax lowered flocking order and
     tracking on every configuration tried). ``True``/``False`` force the mode or sampling.
     """
-    from flocking.train import load_policy
+    from flocking.train import TrainConfig, load_policy, make_base, make_reward
 
     policy, desc = load_policy(run)
     train = desc["train"]
+    cfg = TrainConfig.from_dict(train)
+
+    def reward(config: FlockingConfig) -> Any:
+        """The run's own training reward (scheme, constants, coefficients, energies, form) for
+        ``config``'s robots and obstacles, so the return column is the return it trained on."""
+        return make_reward(
+            cfg,
+            replace(
+                cfg.flocking_config(), n_agents=config.n_agents, n_obstacles=config.n_obstacles
+            ),
+        )
+
     attention = train["policy"] == "attention"
     if deterministic is None:
         deterministic = not attention
+    options = {}
+    if train.get("base", "none") != "none":  # a residual policy corrects its training's controller
+        options = {
+            "base": make_base(train["base"], FlockingConfig(**desc["flocking"])),
+            "residual_bound": train["residual_bound"],
+        }
     actor = PolicyActor(
         policy,
         "discrete" if attention else "continuous",
         "neighbourhood" if attention else "vector",
-        reward=train["scheme"],
+        reward=reward,
         deterministic=deterministic,
+        env_options=options,
     )
     return actor, desc
 
@@ -81,6 +103,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--configs", default="all", help="'all' or e.g. '10,20 30,50'")
     p.add_argument("--steps", type=int, default=None, help="steps per episode (default T = 500)")
     p.add_argument("--seed", type=int, default=EVALUATION_SEED)
+    p.add_argument(
+        "--validation",
+        action="store_true",
+        help=f"the validation episodes (seed {VALIDATION_SEED}), for choosing designs",
+    )
     p.add_argument("--no-controllers", action="store_true")
     p.add_argument(
         "--act",
@@ -92,6 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--record-steps", type=int, default=300)
     p.add_argument("--threads", type=int, default=None)
     args = p.parse_args(argv)
+    if args.validation:
+        args.seed = VALIDATION_SEED
     if args.threads:
         torch.set_num_threads(args.threads)
     run = Path(args.run)
@@ -121,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
             )
             + results
         )
+        results = compare(results)
     print(
         format_table(
             results,

@@ -10,7 +10,21 @@ its environments below it), and returns per episode
   ``config.interaction_range`` (1 m) for every method;
 - the tracking distance: the mean distance |p_i,t − p_c,t| of the robots to the target over the
   second half of the episode (t > T/2). The two report metrics alone can be gamed (standing still
-  gives Φ_s = 1, a constant action gives Φ_order ≈ 1), so every table also reports tracking.
+  gives Φ_s = 1, a constant action gives Φ_order ≈ 1), so every table also reports tracking;
+- cohesion (`flocking.metrics.cohesion`): the share of robots in the largest connected component
+  of the interaction graph over the second half, which sees a flock that disperses (Φ_order
+  averages only over robots that have neighbours);
+- diagnostics of jitter and dispersal (`flocking.metrics.behaviour`): heading change per step,
+  nearest-neighbour distance, and the share of robot-steps with no neighbour.
+
+Statistics (issue 21's protocol): every cell is the mean over episodes (pooled over training
+seeds) with a 95 % bootstrap confidence interval (:func:`bootstrap_ci`), and a learned row is
+compared with a reference row (Reynolds) on the same episodes by the paired difference
+(:func:`paired_difference`): it is significantly better or worse where that difference's 95 %
+interval excludes 0 (marked ▲ / ▼ in :func:`format_table`). rliable (Agarwal et al. 2021) is the
+field's library for such intervals, but it is built for aggregate scores over many tasks and
+brings scipy, pandas and seaborn (matplotlib), none of which we use; a paired, two-level
+bootstrap over training seeds and episodes is forty lines here.
 
 An *actor* maps an observation to actions (:class:`Actor`): `ControllerActor` wraps a classical
 controller, which reads the true state from ``env.world``; `PolicyActor` wraps a learned policy
@@ -27,28 +41,35 @@ set and observation it needs, and the environment is built with them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+import warnings
+from dataclasses import dataclass, field, replace
 from typing import Any, Protocol
 
+import numpy as np
 import torch
 from torch import Tensor
 
 from flocking.config import REPORT_CONFIGURATIONS, FlockingConfig
 from flocking.controllers import Controller, OlfatiSaber, Reynolds
 from flocking.env import FlockingEnv
-from flocking.metrics import flocking_order, success_rate
+from flocking.metrics import behaviour, cohesion, flocking_order, success_rate
 
 __all__ = [
     "EVALUATION_SEED",
+    "METRIC_NAMES",
     "REPORT_TABLES",
+    "VALIDATION_SEED",
     "Actor",
     "ControllerActor",
     "EpisodeMetrics",
     "Evaluation",
     "PolicyActor",
+    "bootstrap_ci",
+    "compare",
     "evaluate",
     "evaluate_controllers",
     "format_table",
+    "paired_difference",
     "rollout",
     "tracking_distance",
 ]
@@ -87,7 +108,9 @@ class Actor(Protocol):
     """What :func:`rollout` drives: ``actor(obs, env) -> (actions, step_kwargs)``.
 
     ``actions`` / ``observations`` name the `FlockingEnv` interface it needs ("continuous" or
-    "discrete"; "vector" or "neighbourhood"); ``reward`` the scheme whose return is reported.
+    "discrete"; "vector" or "neighbourhood"); ``reward`` the scheme whose return is reported: a
+    scheme's name, or a function ``config -> RewardScheme`` (a learned run's own training reward,
+    built for each evaluated configuration).
     """
 
     actions: str
@@ -95,6 +118,12 @@ class Actor(Protocol):
     reward: str
 
     def __call__(self, obs: Any, env: FlockingEnv) -> tuple[Tensor, dict[str, Any]]: ...
+
+
+def env_options(actor: Actor) -> dict[str, Any]:
+    """Further `FlockingEnv` arguments the actor needs (``actor.env_options``, default none):
+    a residual policy's ``base`` controller and ``residual_bound``."""
+    return dict(getattr(actor, "env_options", None) or {})
 
 
 class ControllerActor:
@@ -119,9 +148,12 @@ class PolicyActor:
 
     Args:
         policy: the module; it is put in eval mode and run without gradients.
-        actions, observations, reward: the interface it was trained with.
+        actions, observations, reward: the interface it was trained with (``reward``: a scheme's
+            name or a function ``config -> RewardScheme``, see :class:`Actor`).
         deterministic: act with the distribution's mode (``policy.mode(obs)``, when the policy has
             one) instead of sampling; sampling uses the generator seeded by :func:`rollout`.
+        env_options: further `FlockingEnv` arguments of the policy's training env (a residual
+            policy's ``base`` controller and ``residual_bound``), used by :func:`rollout`.
     """
 
     def __init__(
@@ -129,12 +161,14 @@ class PolicyActor:
         policy: torch.nn.Module,
         actions: str,
         observations: str,
-        reward: str = "simple",
+        reward: Any = "simple",
         deterministic: bool = False,
+        env_options: dict[str, Any] | None = None,
     ) -> None:
         self.policy = policy.eval()
         self.actions, self.observations, self.reward = actions, observations, reward
         self.deterministic = deterministic
+        self.env_options = dict(env_options or {})
         if deterministic and not hasattr(policy, "mode"):
             raise ValueError(f"{type(policy).__name__} has no mode(obs): use deterministic=False")
 
@@ -148,7 +182,8 @@ class PolicyActor:
 
 @dataclass(frozen=True)
 class EpisodeMetrics:
-    """Per-episode results of :func:`rollout`, each ``[episodes]``."""
+    """Per-episode results of :func:`rollout`, each ``[episodes]``: the tables' four metrics, the
+    return, and the behaviour diagnostics of `flocking.metrics.behaviour`."""
 
     success: Tensor
     order: Tensor
@@ -156,6 +191,10 @@ class EpisodeMetrics:
     returns: (
         Tensor  # mean over robots of the episode's undiscounted return under the actor's scheme
     )
+    cohesion: Tensor
+    heading_change: Tensor  # degrees per step
+    nearest: Tensor  # m
+    isolated: Tensor  # share of robot-steps with no neighbour
 
 
 def tracking_distance(positions: Tensor, target: Tensor) -> Tensor:
@@ -203,14 +242,17 @@ def rollout(
     if not isinstance(steps, int) or isinstance(steps, bool) or steps < 1:
         raise ValueError(f"steps must be an int >= 1, got {steps!r}")
     # one step longer than run, so no autoreset happens inside the episode
+    config = replace(config, episode_length=steps + 1)
+    reward = actor.reward(config) if callable(actor.reward) else actor.reward
     env = FlockingEnv(
-        replace(config, episode_length=steps + 1),
+        config,
         episodes,
-        actor.reward,
+        reward,
         device,
         seed,
         actions=actor.actions,
         observations=actor.observations,
+        **env_options(actor),
     )
     obs, info = env.reset(seed=seed)
     if on_step is not None:
@@ -233,14 +275,34 @@ def rollout(
                 on_step(t + 1, env, obs, actions, rewards, info)
     finally:
         torch.set_rng_state(rng_state)
-    order = flocking_order(torch.stack(velocities, 1), torch.stack(neighbours, 1))
-    tracking = tracking_distance(torch.stack(positions, 1), torch.stack(targets, 1))
-    return EpisodeMetrics(success_rate(torch.stack(collided, 1)), order, tracking, returns.mean(-1))
+    v, nb, p = torch.stack(velocities, 1), torch.stack(neighbours, 1), torch.stack(positions, 1)
+    order = flocking_order(v, nb)
+    tracking = tracking_distance(p, torch.stack(targets, 1))
+    return EpisodeMetrics(
+        success_rate(torch.stack(collided, 1)),
+        order,
+        tracking,
+        returns.mean(-1),
+        cohesion(nb),
+        **behaviour(p, v, nb),
+    )
+
+
+METRIC_NAMES = ("success", "order", "cohesion", "tracking")  # the tables, in their order
+HIGHER_IS_BETTER = {"success": True, "order": True, "cohesion": True, "tracking": False}
+DIAGNOSTICS = ("heading_change", "nearest", "isolated")
+VALIDATION_SEED = 2_000_000  # design selection (flocking.tune); neither training nor the tables
 
 
 @dataclass(frozen=True)
 class Evaluation:
-    """One cell of the tables: a method on one (robots, obstacles) configuration."""
+    """One cell of the tables: a method on one (robots, obstacles) configuration.
+
+    ``values`` keeps every episode's value of each metric and diagnostic, per training seed
+    (``values[name][s][e]``; episode e is the same start for every seed and method), from which
+    ``ci`` (95 % bootstrap interval of the mean) and ``vs`` (the paired difference to a reference
+    row, :func:`compare`) are computed.
+    """
 
     method: str
     n_agents: int
@@ -254,6 +316,14 @@ class Evaluation:
     tracking_mean: float = math.nan
     tracking_std: float = math.nan
     seeds: int = 1  # training seeds pooled in the cell (1 for a controller)
+    cohesion_mean: float = math.nan
+    cohesion_std: float = math.nan
+    ci: dict[str, tuple[float, float]] = field(default_factory=dict)
+    diagnostics: dict[str, float] = field(default_factory=dict)
+    # compare=False: NaN != NaN would make equal evaluations unequal; ci is computed from it
+    values: dict[str, list[list[float]]] = field(default_factory=dict, repr=False, compare=False)
+    vs: dict[str, tuple[float, float, float]] = field(default_factory=dict)  # (mean, lo, hi)
+    reference: str | None = None
 
 
 def _std(x: Tensor) -> float:
@@ -261,11 +331,87 @@ def _std(x: Tensor) -> float:
     return float(x.std()) if x.numel() > 1 else 0.0
 
 
+def _bootstrap_means(x: np.ndarray, resamples: int, seed: int) -> np.ndarray:
+    """Means of ``x`` [S, E] over two-level resamples: S seeds with replacement, then E episodes
+    with replacement (the same episode indices for every seed: episode e is one start state)."""
+    S, E = x.shape
+    rng = np.random.default_rng(seed)
+    out = np.empty(resamples)
+    for b in range(resamples // 500):  # 500 resamples a block: [500, S, E] at a time
+        s_idx = rng.integers(0, S, (500, S)) if S > 1 else np.zeros((500, 1), np.int64)
+        e_idx = rng.integers(0, E, (500, E))
+        picked = x[s_idx[:, :, None], e_idx[:, None, :]]  # [500, S, E]
+        with warnings.catch_warnings():  # a resample of NaNs only: its mean is NaN, dropped
+            warnings.simplefilter("ignore", RuntimeWarning)
+            out[b * 500 : (b + 1) * 500] = np.nanmean(picked.reshape(500, -1), axis=1)
+    return out
+
+
+def bootstrap_ci(
+    values: Any, *, level: float = 0.95, resamples: int = 10_000, seed: int = 0
+) -> tuple[float, float]:
+    """Percentile bootstrap interval of the mean of ``values`` [S seeds, E episodes] (or [E]).
+
+    Seeds and episodes are resampled with replacement (two levels; one level for one seed); NaN
+    entries (an order with no neighbourhood) are left out of each mean. Seeded: the same values
+    give the same interval. A constant sample has the interval [c, c].
+
+    >>> lo, hi = bootstrap_ci([0.0, 1.0] * 50)
+    >>> 0.39 < lo < 0.45 < 0.55 < hi < 0.61
+    True
+    """
+    x = np.asarray(values, dtype=np.float64)
+    x = x.reshape(1, -1) if x.ndim == 1 else x
+    if x.ndim != 2 or x.size == 0:
+        raise ValueError(f"values must be [seeds, episodes] or [episodes], got shape {x.shape}")
+    if not 0 < level < 1:
+        raise ValueError(f"level must be in (0, 1), got {level}")
+    if resamples < 500 or resamples % 500:
+        raise ValueError(f"resamples must be a positive multiple of 500, got {resamples}")
+    if np.isnan(x).all():
+        return (math.nan, math.nan)
+    means = _bootstrap_means(x, resamples, seed)
+    means = means[~np.isnan(means)]
+    a = (1 - level) / 2
+    return (float(np.quantile(means, a)), float(np.quantile(means, 1 - a)))
+
+
+def paired_difference(
+    values: Any, reference: Any, *, level: float = 0.95, resamples: int = 10_000, seed: int = 0
+) -> tuple[float, float, float]:
+    """The mean of ``values − reference`` on the same episodes, with its bootstrap interval.
+
+    ``values`` [S, E] (a learned row's seeds and episodes), ``reference`` [E] (a controller on the
+    same E episodes) or [S, E]. Episodes NaN in either are left out. Returns (mean, lo, hi): the
+    row is significantly above the reference where lo > 0, below where hi < 0.
+
+    >>> ref = np.linspace(0.0, 1.0, 40)
+    >>> m, lo, hi = paired_difference(ref + 0.1, ref)   # the same episodes, each 0.1 better
+    >>> round(m, 6), round(lo, 6), round(hi, 6)
+    (0.1, 0.1, 0.1)
+    """
+    x = np.asarray(values, dtype=np.float64)
+    x = x.reshape(1, -1) if x.ndim == 1 else x
+    r = np.asarray(reference, dtype=np.float64)
+    if r.shape[-1] != x.shape[-1]:
+        raise ValueError(
+            f"values and reference must cover the same episodes, got {x.shape[-1]} and "
+            f"{r.shape[-1]}"
+        )
+    d = x - (r.reshape(1, -1) if r.ndim == 1 else r)
+    lo, hi = bootstrap_ci(d, level=level, resamples=resamples, seed=seed)
+    return (float(np.nanmean(d)), lo, hi)
+
+
 def summarise(method: str, n: int, o: int, metrics: list[EpisodeMetrics], steps: int) -> Evaluation:
-    """Mean ± std over all episodes of all ``metrics`` (one per training seed)."""
-    s = torch.cat([m.success for m in metrics]).cpu()
-    r = torch.cat([m.order for m in metrics]).cpu()
-    d = torch.cat([m.tracking for m in metrics]).cpu()
+    """Mean ± std, 95 % bootstrap intervals and diagnostics over all episodes of all ``metrics``
+    (one per training seed, the same episodes each)."""
+    values = {
+        k: [getattr(m, k).detach().cpu().double().tolist() for m in metrics]
+        for k in (*METRIC_NAMES, *DIAGNOSTICS)
+    }
+    flat = {k: torch.tensor(sum(v, []), dtype=torch.float64) for k, v in values.items()}
+    s, r, d, c = flat["success"], flat["order"], flat["tracking"], flat["cohesion"]
     return Evaluation(
         method,
         n,
@@ -279,7 +425,34 @@ def summarise(method: str, n: int, o: int, metrics: list[EpisodeMetrics], steps:
         float(d.mean()),
         _std(d),
         len(metrics),
+        float(c.mean()),
+        _std(c),
+        ci={k: bootstrap_ci(values[k]) for k in METRIC_NAMES},
+        diagnostics={k: float(flat[k].nanmean()) for k in DIAGNOSTICS},
+        values=values,
     )
+
+
+def compare(results: list[Evaluation], reference: str = "Reynolds") -> list[Evaluation]:
+    """Each row with its paired difference to the ``reference`` row of the same configuration
+    (``vs``: metric -> (mean, lo, hi)); rows without per-episode values are left as they are."""
+    ref = {(r.n_agents, r.n_obstacles): r for r in results if r.method == reference}
+    out = []
+    for r in results:
+        base = ref.get((r.n_agents, r.n_obstacles))
+        if r.method == reference or base is None or not r.values or not base.values:
+            out.append(r)
+            continue
+        if len(base.values["success"]) != 1 or len(base.values["success"][0]) != len(
+            r.values["success"][0]
+        ):
+            raise ValueError(
+                f"{r.method} and {reference} on {(r.n_agents, r.n_obstacles)} do not share "
+                "episodes (evaluate them with the same seed and episodes)"
+            )
+        vs = {k: paired_difference(r.values[k], base.values[k][0]) for k in METRIC_NAMES}
+        out.append(replace(r, vs=vs, reference=reference))
+    return out
 
 
 def evaluate(
@@ -291,10 +464,12 @@ def evaluate(
     steps: int | None = None,
     seed: int = EVALUATION_SEED,
     device: str | torch.device = "cpu",
+    reference: bool = True,
 ) -> list[Evaluation]:
     """Every actor (or list of actors: one per training seed, pooled) on every configuration.
 
-    Every method meets the same ``episodes`` episodes per configuration (same ``seed``).
+    Every method meets the same ``episodes`` episodes per configuration (same ``seed``); with
+    ``reference``, rows are compared with a "Reynolds" row among them (:func:`compare`).
     """
     base = FlockingConfig() if base is None else base
     configurations = REPORT_CONFIGURATIONS if configurations is None else configurations
@@ -307,7 +482,7 @@ def evaluate(
                 rollout(a, config, episodes, steps=steps, seed=seed, device=device) for a in group
             ]
             results.append(summarise(name, n, o, metrics, steps or config.episode_length))
-    return results
+    return compare(results) if reference else results
 
 
 def evaluate_controllers(
@@ -348,54 +523,105 @@ def _cell(mean: float, std: float, digits: int = 2) -> str:
     return f"{mean:.{digits}f} ± {std:.{digits}f}"
 
 
-def format_table(
-    results: list[Evaluation], *, with_report: bool = True, notes: dict[str, str] | None = None
-) -> str:
-    """Tables 6.1 (flocking order), 6.2 (success rate) and the tracking distance as text.
+def _ci_cell(r: Evaluation, name: str) -> str:
+    """``mean [lo, hi]`` and ▲ / ▼ where the paired difference to the reference excludes 0."""
+    mean = getattr(r, name + "_mean")
+    if name not in r.ci:  # a row without per-episode values
+        return _cell(mean, getattr(r, name + "_std"))
+    if math.isnan(mean):
+        return "-"
+    lo, hi = r.ci[name]
+    mark = " "
+    if name in r.vs:
+        _, dlo, dhi = r.vs[name]
+        up = HIGHER_IS_BETTER[name]
+        if dlo > 0 or dhi < 0:
+            mark = "▲" if (dlo > 0) == up else "▼"
+    return f"{mean:.2f} [{lo:.2f},{hi:.2f}]{mark}"
 
-    One row per method, mean ± std over episodes (pooled over training seeds); with
-    ``with_report`` the report's published PPO-AA and simple-method rows, labelled as the report's
-    data (it has no tracking distance). ``notes`` maps a method to a line printed under the tables
-    (its training budget and seeds).
+
+TABLES = (
+    ("flocking order (Table 6.1)", "order", 0),
+    ("success rate (Table 6.2)", "success", 1),
+    ("cohesion: share of robots in the largest connected group (second half)", "cohesion", None),
+    ("tracking distance to the target, m (second half of each episode)", "tracking", None),
+)
+
+
+def format_table(
+    results: list[Evaluation],
+    *,
+    with_report: bool = True,
+    notes: dict[str, str] | None = None,
+    diagnostics: bool = True,
+) -> str:
+    """Tables 6.1 (flocking order), 6.2 (success rate), cohesion and tracking distance as text.
+
+    One row per method: the mean over episodes (pooled over training seeds) with its 95 %
+    bootstrap interval, ``mean [lo,hi]``, and ▲ (▼) where the paired difference to the reference
+    row (:func:`compare`, Reynolds) is significantly better (worse); rows without per-episode
+    values print mean ± std. With ``with_report`` the report's published PPO-AA and
+    simple-method rows, labelled as the report's data (mean ± std; no cohesion or tracking).
+    ``notes`` maps a method to a line printed under the tables (its training budget and seeds);
+    ``diagnostics`` adds the behaviour table (heading change, nearest robot, isolation).
     """
     configs = list(dict.fromkeys((r.n_agents, r.n_obstacles) for r in results))
     names = list(dict.fromkeys(r.method for r in results))
     by = {(r.method, r.n_agents, r.n_obstacles): r for r in results}
     width = max([len(n) for n in names] + [len(n) for n in REPORT_TABLES] + [20])
+    col = 20
     lines = []
-    for title, field, index in (
-        ("flocking order (Table 6.1)", "order", 0),
-        ("success rate (Table 6.2)", "success", 1),
-        ("tracking distance to the target, m (second half of each episode)", "tracking", None),
-    ):
+    for title, name, index in TABLES:
         lines.append(title)
         lines.append(
-            f"{'(agents, obstacles)':<{width}}" + "".join(f"{str(c):>14}" for c in configs)
+            f"{'(agents, obstacles)':<{width}}" + "".join(f"{str(c):>{col}}" for c in configs)
         )
-        for name in names:
+        for method in names:
             cells = []
             for n, o in configs:
-                r = by.get((name, n, o))
-                cells.append(
-                    "-"
-                    if r is None
-                    else _cell(getattr(r, field + "_mean"), getattr(r, field + "_std"))
-                )
-            lines.append(f"{name:<{width}}" + "".join(f"{c:>14}" for c in cells))
+                r = by.get((method, n, o))
+                cells.append("-" if r is None else _ci_cell(r, name))
+            lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
         if with_report and index is not None:
-            for name, table in REPORT_TABLES.items():
+            for method, table in REPORT_TABLES.items():
                 cells = []
                 for c in configs:
                     value = table.get(c, (None, None))[index]
-                    cells.append("-" if value is None else _cell(*value))
-                lines.append(f"{name:<{width}}" + "".join(f"{c:>14}" for c in cells))
+                    cells.append("-" if value is None else _cell(*value) + " ")
+                lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
+        lines.append("")
+    if diagnostics and any(r.diagnostics for r in results):
+        lines.append(
+            "behaviour: heading change per step (deg) / nearest robot (m) / share of robot-steps "
+            "with no neighbour"
+        )
+        lines.append(
+            f"{'(agents, obstacles)':<{width}}" + "".join(f"{str(c):>{col}}" for c in configs)
+        )
+        for method in names:
+            cells = []
+            for n, o in configs:
+                r = by.get((method, n, o))
+                dg = {} if r is None else r.diagnostics
+                cells.append(
+                    "-"
+                    if not dg
+                    else f"{dg['heading_change']:.1f} / {dg['nearest']:.2f} / {dg['isolated']:.2f}"
+                )
+            lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
         lines.append("")
     r0 = results[0] if results else None
     if r0 is not None:
         lines.append(
-            f"{r0.episodes // max(r0.seeds, 1)} episodes of {r0.steps} steps per cell and seed "
-            "(mean ± std over episodes, pooled over training seeds)"
+            f"{r0.episodes // max(r0.seeds, 1)} episodes of {r0.steps} steps per cell and seed; "
+            "mean [95 % bootstrap interval] over episodes, pooled over training seeds"
         )
+        refs = sorted({r.reference for r in results if r.reference})
+        if refs:
+            lines.append(
+                f"▲ / ▼: significantly better / worse than {', '.join(refs)} on the same "
+                "episodes (the 95 % interval of the paired difference excludes 0)"
+            )
     for name, note in (notes or {}).items():
         lines.append(f"  {name}: {note}")
     return "\n".join(lines)

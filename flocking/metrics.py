@@ -1,4 +1,6 @@
-"""Evaluation metrics of Section 6.2: success rate (Definition 6.1) and flocking order (Definition 6.2).
+"""Evaluation metrics of Section 6.2: success rate (Definition 6.1) and flocking order (Definition 6.2),
+and ours (issue 21): cohesion (the largest connected share of the flock) and the behaviour
+diagnostics that show jitter and dispersal (heading change, nearest-neighbour distance, isolation).
 
 Both are batched over environments: inputs carry a leading ``[n_envs]`` dimension and the result is
 one value per environment, so a mean and standard deviation over episodes is one ``.mean()`` /
@@ -23,7 +25,16 @@ from typing import Literal
 import torch
 from torch import Tensor
 
-__all__ = ["success_rate", "flocking_order", "neighbour_alignment"]
+from flocking.geometry import distances
+
+__all__ = [
+    "behaviour",
+    "cohesion",
+    "flocking_order",
+    "largest_component",
+    "neighbour_alignment",
+    "success_rate",
+]
 
 
 def success_rate(collided: Tensor) -> Tensor:
@@ -142,3 +153,112 @@ def neighbour_alignment(
     mask = neighbours & ~torch.eye(N, dtype=torch.bool, device=velocities.device)
     count = mask.sum(-1)
     return (cos * mask).sum(-1) / count.clamp_min(1).to(cos.dtype), count > 0
+
+
+def largest_component(neighbours: Tensor) -> Tensor:
+    """The size of the largest connected component of each interaction graph, ``[...]`` (long).
+
+    ``neighbours`` is a bool adjacency ``[..., N, N]`` (symmetric; the diagonal is ignored).
+    Components by min-label propagation: every robot starts with its own index as label and takes
+    the smallest label among itself and its neighbours until nothing changes (at most N − 1
+    rounds, all graphs at once); a component is a set of robots with the same label.
+
+    >>> a = torch.zeros(1, 5, 5, dtype=torch.bool)
+    >>> for i, j in ((0, 1), (1, 2), (3, 4)):
+    ...     a[0, i, j] = a[0, j, i] = True
+    >>> largest_component(a)              # {0, 1, 2} and {3, 4}
+    tensor([3])
+    """
+    if not isinstance(neighbours, Tensor) or neighbours.dtype != torch.bool:
+        raise ValueError("neighbours must be a bool tensor [..., N, N]")
+    if neighbours.ndim < 2 or neighbours.shape[-1] != neighbours.shape[-2]:
+        raise ValueError(f"neighbours must have shape [..., N, N], got {tuple(neighbours.shape)}")
+    N = neighbours.shape[-1]
+    lead = neighbours.shape[:-2]
+    adj = neighbours.reshape(-1, N, N)
+    adj = adj | adj.transpose(-1, -2) | torch.eye(N, dtype=torch.bool, device=adj.device)
+    labels = torch.arange(N, device=adj.device).expand(adj.shape[0], N)
+    big = torch.full((), N, device=adj.device)
+    for _ in range(max(N - 1, 0)):
+        new = torch.where(adj, labels.unsqueeze(-2), big).amin(-1)  # min over j ∈ N_i ∪ {i}
+        if torch.equal(new, labels):
+            break
+        labels = new
+    sizes = torch.zeros(adj.shape[0], N, dtype=torch.long, device=adj.device)
+    sizes.scatter_add_(1, labels, torch.ones_like(labels))
+    return sizes.amax(-1).reshape(lead)
+
+
+def cohesion(neighbours: Tensor) -> Tensor:
+    """Cohesion: the fraction of robots in the largest connected component of the interaction
+    graph (edges j ∈ N_i,t, radius ``interaction_range``), averaged over the second half of the
+    episode (t > T/2, as the tracking distance), ``[n_envs]``::
+
+        Φ_coh = 1/|T_2| Σ_{t ∈ T_2} max_C |C_t| / |V|,    T_2 = {t : t > T/2}
+
+    It is 1 for a flock that holds together and 1/|V| for robots that have all drifted apart:
+    unlike Φ_order, which averages only over robots that have neighbours, it sees dispersal.
+
+    Args:
+        neighbours: bool ``[n_envs, T, N, N]`` (``info["neighbours"]`` stacked over time).
+
+    >>> a = torch.zeros(1, 2, 4, 4, dtype=torch.bool)
+    >>> a[0, 1, 0, 1] = a[0, 1, 1, 0] = True       # t = 1 (the second half): a pair and two alone
+    >>> cohesion(a)
+    tensor([0.5000])
+    """
+    if not isinstance(neighbours, Tensor) or neighbours.ndim != 4:
+        raise ValueError("neighbours must be a bool tensor [n_envs, T, N, N]")
+    N, T = neighbours.shape[-1], neighbours.shape[1]
+    if N == 0 or T == 0:
+        raise ValueError(f"cohesion needs N >= 1 robots and T >= 1 steps, got {N} and {T}")
+    late = neighbours[:, T // 2 :]
+    return (largest_component(late).float() / N).mean(-1)
+
+
+def behaviour(positions: Tensor, velocities: Tensor, neighbours: Tensor) -> dict[str, Tensor]:
+    """Diagnostics of how a flock moves, each ``[n_envs]`` (issue 21: jitter and dispersal):
+
+    - ``heading_change``: the mean angle, in degrees, between a robot's velocity at t − 1 and at
+      t, over robots and steps where both speeds exceed 1e-3 m/s (jitter; Reynolds: about 2°);
+    - ``nearest``: the mean distance to the nearest other robot, m (over robots and steps);
+    - ``isolated``: the share of robot-steps with no neighbour within ``interaction_range``.
+
+    Args:
+        positions, velocities: ``[n_envs, T, N, 2]``; neighbours: bool ``[n_envs, T, N, N]``.
+
+    >>> v = torch.tensor([[[[1.0, 0.0]], [[0.0, 1.0]], [[0.0, 1.0]]]])    # E=1, T=3, N=1
+    >>> b = behaviour(torch.zeros(1, 3, 1, 2), v, torch.zeros(1, 3, 1, 1, dtype=torch.bool))
+    >>> float(b["heading_change"]), float(b["isolated"])                 # (90 + 0) / 2
+    (45.0, 1.0)
+    """
+    if positions.ndim != 4 or velocities.shape != positions.shape:
+        raise ValueError(
+            f"positions and velocities must both be [n_envs, T, N, 2], got "
+            f"{tuple(positions.shape)} and {tuple(velocities.shape)}"
+        )
+    E, T, N, _ = positions.shape
+    if neighbours.shape != (E, T, N, N):
+        raise ValueError(
+            f"neighbours must have shape {(E, T, N, N)}, got {tuple(neighbours.shape)}"
+        )
+    v0, v1 = velocities[:, :-1], velocities[:, 1:]
+    s0, s1 = torch.linalg.vector_norm(v0, dim=-1), torch.linalg.vector_norm(v1, dim=-1)
+    moving = (s0 > 1e-3) & (s1 > 1e-3)
+    cos = (v0 * v1).sum(-1) / (s0 * s1).clamp_min(1e-12)
+    angle = torch.rad2deg(torch.arccos(cos.clamp(-1.0, 1.0)))
+    n_moving = moving.sum(dim=(1, 2))
+    heading = torch.where(
+        n_moving > 0,
+        (angle * moving).sum(dim=(1, 2)) / n_moving.clamp_min(1),
+        torch.full((E,), float("nan"), device=positions.device),
+    )
+    if N > 1:
+        d = distances(positions.reshape(E * T, N, 2))
+        d = d + torch.diag(torch.full((N,), float("inf"), device=d.device))
+        nearest = d.amin(-1).reshape(E, T, N).mean(dim=(1, 2))
+    else:
+        nearest = torch.full((E,), float("nan"), device=positions.device)
+    eye = torch.eye(N, dtype=torch.bool, device=neighbours.device)
+    alone = ~(neighbours & ~eye).any(-1)
+    return {"heading_change": heading, "nearest": nearest, "isolated": alone.float().mean((1, 2))}

@@ -26,6 +26,7 @@ another in this process. Evaluation is parallelised the same way.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import shutil
@@ -42,6 +43,7 @@ from flocking.evaluation import (
     EVALUATION_SEED,
     EpisodeMetrics,
     Evaluation,
+    compare,
     evaluate_controllers,
     format_table,
     rollout,
@@ -270,7 +272,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train", action="store_true", help="regenerate every checkpoint first")
     p.add_argument("--workers", type=int, default=None, help="Ray tasks in parallel")
     p.add_argument("--address", default=None, help="an existing Ray cluster")
-    p.add_argument("--runs", default=None, help="run directory (default: results/, or runs/tables)")
+    p.add_argument(
+        "--runs", default=None, help="checkpoints (default: results/, or runs/tables with --train)"
+    )
+    p.add_argument("--out", default="runs/tables", help="where tables.txt and tables.json go")
     p.add_argument("--episodes", type=int, default=10)
     p.add_argument("--budget", type=float, default=4e6, help="agent-steps per training run")
     p.add_argument("--envs", type=int, default=32)
@@ -278,14 +283,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--configs", default="all", help="'all' or e.g. '10,20 30,50'")
     p.add_argument("--ship", action="store_true", help="copy the trained runs into results/")
     args = p.parse_args(argv)
+    from flocking.evaluate import parse_configs
+
     methods = METHODS
     if args.methods:
         methods = tuple(m for m in METHODS if any(s in m.name for s in args.methods))
-    configs = (
-        REPORT_CONFIGURATIONS
-        if args.configs == "all"
-        else tuple(tuple(int(x) for x in c.split(",")) for c in args.configs.split())
-    )
+        if not methods:
+            p.error(
+                f"--methods {' '.join(args.methods)!r} matches no method; the methods are: "
+                + "; ".join(m.name for m in METHODS)
+            )
+    configs = parse_configs(args.configs)
     runs = args.runs or ("runs/tables" if args.train else str(RESULTS))
     t0 = time.perf_counter()
     if args.train:
@@ -301,22 +309,30 @@ def main(argv: list[str] | None = None) -> int:
     learned, notes = evaluate_runs(
         methods, runs, configs, args.episodes, workers=args.workers, address=args.address
     )
-    print(format_table(controllers + learned, notes=notes))
-    print(
-        "Our simulator is not the report's modified VMAS (same constants where the report gives "
-        "them, see flocking.config);\nthe report's rows are its published data, not rerun here."
+    rows = compare(controllers + learned)
+    text = "\n".join(
+        [
+            format_table(rows, notes=notes),
+            "Our simulator is not the report's modified VMAS (same constants where the report "
+            "gives them, see flocking.config);\nthe report's rows are its published data, not "
+            "rerun here. Reproducibility across CPUs: a crowd of robots is chaotic, so a 1-ulp\n"
+            "difference in one square root (another CPU's vector code) grows into another "
+            "trajectory; on another x86-64 CPU the shipped\ntables reproduced to about 0.03 in "
+            "order and 0.14 m in tracking, inside the 95 % intervals (issue 24).",
+            f"evaluation took {(time.perf_counter() - t1) / 60:.1f} min"
+            + (
+                f", the whole regeneration {(time.perf_counter() - t0) / 60:.1f} min"
+                if args.train
+                else ""
+            ),
+        ]
     )
-    print(
-        f"evaluation took {(time.perf_counter() - t1) / 60:.1f} min"
-        + (
-            f", the whole regeneration {(time.perf_counter() - t0) / 60:.1f} min"
-            if args.train
-            else ""
-        )
-    )
-    (Path(runs) / "tables.json").write_text(
-        json.dumps([r.__dict__ for r in controllers + learned], indent=1)
-    )
+    print(text)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "tables.txt").write_text(text + "\n")
+    (out / "tables.json").write_text(json.dumps([dataclasses.asdict(r) for r in rows], indent=1))
+    print(f"wrote {out / 'tables.txt'} and {out / 'tables.json'}")
     return 0
 
 

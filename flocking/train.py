@@ -43,11 +43,12 @@ import torch
 from torch import Tensor
 
 from flocking.config import FlockingConfig
+from flocking.controllers import Reynolds
 from flocking.energies import GibbsCoefficients
 from flocking.env import FlockingEnv
 from flocking.evaluation import EVALUATION_SEED
 from flocking.metrics import neighbour_alignment
-from flocking.policies import AttentionPolicy, MLPPolicy, policy_from_config
+from flocking.policies import AttentionPolicy, MLPPolicy, policy_from_config, simple_obs_scale
 from flocking.rewards import GibbsReward, RewardScheme, SimpleReward
 from rl.ppo import PPO, NonFiniteLossError, PPOConfig
 
@@ -60,6 +61,7 @@ __all__ = [
     "train_seed",
 ]
 
+BASES = ("none", "reynolds")  # the controllers a residual policy can correct
 ROUND_SEEDS = 10_000  # rounds of episodes per training seed before seeds would collide
 
 
@@ -99,6 +101,14 @@ class TrainConfig:
     episode_length: int = 500  # T (report §6.1); shorter only for tests
     checkpoint_every: int = 2  # rounds of episodes between checkpoints
     ppo: dict[str, Any] = field(default_factory=dict)  # PPOConfig overrides
+    # Residual actions (issue 21): "reynolds" makes the action a bounded correction of Reynolds'
+    # (FlockingEnv(base=...), |δ| <= residual_bound per component), the MLP's mean starting at 0.
+    base: str = "none"
+    residual_bound: float = 1.0
+    # Overrides of the Gibbs reward (issue 21's reward ablations): GibbsCoefficients fields and
+    # GibbsReward's contact_energy, alignment_energy, tracking_floor, form; e.g. tracking_floor=False
+    gibbs: dict[str, Any] = field(default_factory=dict)
+    init_std: float = 1.0  # the Gaussian MLP's σ at initialisation (MLPPolicy(init_std=...))
 
     def __post_init__(self) -> None:
         choices = {
@@ -107,6 +117,7 @@ class TrainConfig:
             "critic": ("local", "central"),
             "coefficients": ("report", "tuned"),
             "simple_constants": ("report", "tuned"),
+            "base": BASES,
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -134,9 +145,30 @@ class TrainConfig:
                 raise ValueError(f"mix entries must be (robots >= 1, obstacles >= 0), got {pair!r}")
         if self.mix and not self.shared:
             raise ValueError("a mix of flock sizes needs one shared policy (shared=True)")
+        if self.base != "none" and self.policy != "mlp":
+            raise ValueError(
+                f"base={self.base!r} (residual actions) needs the continuous MLP policy, "
+                f"got policy={self.policy!r}"
+            )
+        for name in ("residual_bound", "init_std"):
+            v = getattr(self, name)
+            if (
+                isinstance(v, bool)
+                or not isinstance(v, int | float)
+                or not math.isfinite(v)
+                or v <= 0
+            ):
+                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
         unknown = set(self.ppo) - {f.name for f in dataclasses.fields(PPOConfig)}
         if unknown:
             raise ValueError(f"unknown PPO settings {sorted(unknown)}")
+        unknown = set(self.gibbs) - set(GIBBS_OVERRIDES)
+        if unknown:
+            raise ValueError(
+                f"unknown Gibbs reward settings {sorted(unknown)}; known: {sorted(GIBBS_OVERRIDES)}"
+            )
+        if self.gibbs and self.scheme != "gibbs":
+            raise ValueError(f"Gibbs reward settings need scheme='gibbs', got {self.scheme!r}")
 
     # ------------------------------------------------------------------ derived
     @property
@@ -220,6 +252,16 @@ TUNED_CONTACT_ENERGY = 20.0
 TUNED_ALIGNMENT_ENERGY = 0.1
 TUNED_TRACKING_FLOOR = True
 TUNED_FORM = "log"
+
+
+# What TrainConfig.gibbs may override, and each value's type
+GIBBS_OVERRIDES: dict[str, type] = {
+    **{f.name: float for f in dataclasses.fields(GibbsCoefficients)},
+    "contact_energy": float,
+    "alignment_energy": float,
+    "tracking_floor": bool,
+    "form": str,
+}
 
 
 class EpisodeMetricsEnv:
@@ -320,29 +362,86 @@ class EpisodeMetricsEnv:
         return out
 
 
+def make_base(name: str, flock: FlockingConfig) -> Reynolds | None:
+    """The controller a residual policy corrects (``TrainConfig.base``), or None for ``"none"``."""
+    if name not in BASES:
+        raise ValueError(f"base must be one of {BASES}, got {name!r}")
+    return Reynolds.from_config(flock) if name == "reynolds" else None
+
+
 def build_policy(cfg: TrainConfig, flock: FlockingConfig) -> torch.nn.Module:
     common: dict[str, Any] = dict(critic=cfg.critic, shared=cfg.shared)
     if not cfg.shared:
         common["n_agents"] = cfg.agents
+    if cfg.policy == "mlp" and cfg.base != "none":
+        # the observation ends with the controller's action b_i, scaled by the bound as the
+        # other inputs are; the correction's mean starts at exactly 0 (the controller itself)
+        scale = torch.cat((simple_obs_scale(flock), torch.full((2,), 1 / flock.action_bound)))
+        policy = MLPPolicy(
+            obs_dim=flock.simple_observation_dim + 2,
+            obs_scale=scale,
+            hidden=cfg.hidden,
+            init_std=cfg.init_std,
+            **common,
+        )
+        last = policy.actor[-1]
+        with torch.no_grad():
+            last.weight[..., : policy.action_dim, :] = 0.0
+            last.bias[..., : policy.action_dim] = 0.0
+        return policy
     if cfg.policy == "mlp":
-        return MLPPolicy.for_config(flock, hidden=cfg.hidden, **common)
+        return MLPPolicy.for_config(flock, hidden=cfg.hidden, init_std=cfg.init_std, **common)
     return AttentionPolicy.for_config(flock, embed_dim=cfg.embed_dim, hidden=cfg.hidden, **common)
 
 
 def make_reward(cfg: TrainConfig, flock: FlockingConfig) -> RewardScheme:
-    """The run's reward scheme: the simple one (its constants are in ``flock``) or Gibbs."""
+    """The run's reward scheme: the simple one (its constants are in ``flock``) or Gibbs, with
+    the run's overrides (``cfg.gibbs``) applied."""
     if cfg.scheme == "simple":
         return SimpleReward(flock)
-    if cfg.coefficients == "report":
-        return GibbsReward(flock, cfg.gibbs_coefficients())
-    return GibbsReward(
-        flock,
-        cfg.gibbs_coefficients(),
-        contact_energy=TUNED_CONTACT_ENERGY,
-        alignment_energy=TUNED_ALIGNMENT_ENERGY,
-        tracking_floor=TUNED_TRACKING_FLOOR,
-        form=TUNED_FORM,
-    )
+    coefficients = cfg.gibbs_coefficients()
+    assert coefficients is not None
+    options: dict[str, Any] = {}
+    if cfg.coefficients == "tuned":
+        options = dict(
+            contact_energy=TUNED_CONTACT_ENERGY,
+            alignment_energy=TUNED_ALIGNMENT_ENERGY,
+            tracking_floor=TUNED_TRACKING_FLOOR,
+            form=TUNED_FORM,
+        )
+    fields = {f.name for f in dataclasses.fields(GibbsCoefficients)}
+    coefficients = replace(coefficients, **{k: v for k, v in cfg.gibbs.items() if k in fields})
+    options.update({k: v for k, v in cfg.gibbs.items() if k not in fields})
+    return GibbsReward(flock, coefficients, **options)
+
+
+def reward_from_description(
+    description: dict[str, Any], n_agents: int, n_obstacles: int
+) -> RewardScheme:
+    """The reward a run trained on, rebuilt from its ``run.json`` (not from today's defaults):
+    the scheme, the run's scenario constants (the simple scheme's δ's, d_r), and for the Gibbs
+    scheme its coefficients, contact and alignment energies, tracking floor and form; for a flock
+    of ``n_agents`` robots among ``n_obstacles`` obstacles."""
+    flock_fields = {f.name for f in dataclasses.fields(FlockingConfig)}
+    recorded = {k: v for k, v in description["flocking"].items() if k in flock_fields}
+    for k, v in recorded.items():
+        if isinstance(v, list):
+            recorded[k] = tuple(v)
+    recorded.update(n_agents=n_agents, n_obstacles=n_obstacles)
+    flock = FlockingConfig(**recorded)
+    if description["train"]["scheme"] == "simple":
+        return SimpleReward(flock)
+    options = {
+        name: description[key]
+        for name, key in (
+            ("contact_energy", "contact_energy"),
+            ("form", "reward_form"),
+            ("alignment_energy", "alignment_energy"),
+            ("tracking_floor", "tracking_floor"),
+        )
+        if description.get(key) is not None
+    }
+    return GibbsReward(flock, GibbsCoefficients(**description["gibbs_coefficients"]), **options)
 
 
 def make_env(
@@ -362,6 +461,8 @@ def make_env(
         seed=train_seed(cfg.seed, 0) if seed is None else seed,
         actions=cfg.actions,
         observations=cfg.observations,
+        base=make_base(cfg.base, flock),
+        residual_bound=cfg.residual_bound,
     )
 
 
@@ -619,6 +720,17 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every)
     p.add_argument("--episode-length", type=int, default=d.episode_length, help="T (tests only)")
     p.add_argument("--ppo", nargs="*", default=[], help="PPOConfig overrides, e.g. ent_coef=0.01")
+    p.add_argument(
+        "--base", choices=BASES, default=d.base, help="residual policy: correct this controller"
+    )
+    p.add_argument("--residual-bound", type=float, default=d.residual_bound)
+    p.add_argument(
+        "--gibbs",
+        nargs="*",
+        default=[],
+        help="Gibbs reward overrides, e.g. tracking_floor=False c_t2=0.3 alignment_energy=0.5",
+    )
+    p.add_argument("--init-std", type=float, default=d.init_std, help="MLP σ at initialisation")
     p.add_argument("--name", default=None, help="run directory name (default: from the args)")
     p.add_argument("--runs", default="runs", help="parent directory of the run")
     p.add_argument("--device", default="cpu")
@@ -643,6 +755,32 @@ def _parse_ppo(items: list[str]) -> dict[str, Any]:
     return out
 
 
+def _parse_gibbs(items: list[str]) -> dict[str, Any]:
+    """``--gibbs NAME=VALUE ...`` as typed overrides (GIBBS_OVERRIDES), refused by name."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        kind = GIBBS_OVERRIDES.get(key)
+        if kind is None or not value:
+            raise SystemExit(
+                f"--gibbs expects NAME=VALUE with NAME in {sorted(GIBBS_OVERRIDES)}, got {item!r}"
+            )
+        if kind is bool:
+            if value not in ("True", "False"):
+                raise SystemExit(f"--gibbs {key} must be True or False, got {value!r}")
+            out[key] = value == "True"
+        elif kind is float:
+            try:
+                out[key] = float(value)
+            except ValueError:
+                raise SystemExit(f"--gibbs {key} must be a number, got {value!r}") from None
+            if not math.isfinite(out[key]):
+                raise SystemExit(f"--gibbs {key} must be finite, got {value!r}")
+        else:
+            out[key] = value
+    return out
+
+
 def config_from_args(args: argparse.Namespace) -> TrainConfig:
     return TrainConfig(
         scheme=args.scheme,
@@ -662,6 +800,10 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         checkpoint_every=args.checkpoint_every,
         episode_length=args.episode_length,
         ppo=_parse_ppo(args.ppo),
+        base=args.base,
+        residual_bound=args.residual_bound,
+        gibbs=_parse_gibbs(args.gibbs),
+        init_std=args.init_std,
     )
 
 
@@ -670,6 +812,8 @@ def default_name(cfg: TrainConfig) -> str:
     parts = [cfg.scheme, cfg.policy, sizes, f"s{cfg.seed}"]
     if cfg.critic == "central":
         parts.insert(2, "central")
+    if cfg.base != "none":
+        parts.insert(2, f"residual_{cfg.base}")
     return "_".join(parts)
 
 

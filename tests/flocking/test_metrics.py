@@ -7,7 +7,13 @@ import math
 import pytest
 import torch
 
-from flocking.metrics import flocking_order, success_rate
+from flocking.metrics import (
+    behaviour,
+    cohesion,
+    flocking_order,
+    largest_component,
+    success_rate,
+)
 
 
 def order_loop(v, nbrs, isolated="exclude"):
@@ -127,3 +133,81 @@ def test_flocking_order_accepts_eps_zero_and_success_rate_refuses_numpy():
     assert float(flocking_order(v, ~torch.eye(2, dtype=torch.bool).unsqueeze(0), eps=0)) == 1.0
     with pytest.raises(TypeError, match="collided must be a torch.Tensor, got ndarray"):
         success_rate(torch.zeros(2, 3, dtype=torch.bool).numpy())
+
+
+# ---------------------------------------------------------------- issue 21: cohesion, behaviour
+def _largest_component_bfs(adj) -> int:
+    """The oracle: breadth-first search from every unvisited robot, one graph."""
+    n = len(adj)
+    seen, best = set(), 0
+    for start in range(n):
+        if start in seen:
+            continue
+        queue, size = [start], 0
+        seen.add(start)
+        while queue:
+            i = queue.pop()
+            size += 1
+            for j in range(n):
+                if j != i and (adj[i][j] or adj[j][i]) and j not in seen:
+                    seen.add(j)
+                    queue.append(j)
+        best = max(best, size)
+    return best
+
+
+@pytest.mark.parametrize("n", [1, 2, 7, 30])
+def test_largest_component_matches_breadth_first_search(n):
+    g = torch.Generator().manual_seed(n)
+    for density in (0.02, 0.1, 0.3):
+        a = torch.rand(40, n, n, generator=g) < density
+        a = a | a.transpose(-1, -2)
+        got = largest_component(a)
+        want = [_largest_component_bfs(a[k].tolist()) for k in range(40)]
+        assert got.tolist() == want
+    # a path visited from its far end needs N - 1 rounds of propagation
+    path = torch.zeros(1, n, n, dtype=torch.bool)
+    for i in range(n - 1):
+        path[0, i, i + 1] = path[0, i + 1, i] = True
+    assert largest_component(path.flip(-1).flip(-2)).item() == n
+
+
+def test_cohesion_averages_the_largest_share_over_the_second_half():
+    g = torch.Generator().manual_seed(3)
+    a = torch.rand(3, 9, 6, 6, generator=g) < 0.2
+    a = a | a.transpose(-1, -2)
+    got = cohesion(a)
+    for e in range(3):
+        shares = [_largest_component_bfs(a[e, t].tolist()) / 6 for t in range(4, 9)]
+        assert got[e].item() == pytest.approx(sum(shares) / len(shares), rel=1e-6)
+    with pytest.raises(ValueError, match="n_envs, T, N, N"):
+        cohesion(a[0])
+
+
+def test_behaviour_matches_a_loop():
+    g = torch.Generator().manual_seed(5)
+    E, T, N = 2, 6, 4
+    p = torch.randn(E, T, N, 2, generator=g, dtype=torch.float64)
+    v = torch.randn(E, T, N, 2, generator=g, dtype=torch.float64)
+    v[0, 2, 1] = 0.0  # at rest: no heading at t = 2, left out of both angles it takes part in
+    nb = torch.rand(E, T, N, N, generator=g) < 0.3
+    got = behaviour(p, v, nb)
+    for e in range(E):
+        angles, nearest, alone = [], [], 0
+        for t in range(T):
+            for i in range(N):
+                d = [
+                    math.dist(p[e, t, i].tolist(), p[e, t, j].tolist()) for j in range(N) if j != i
+                ]
+                nearest.append(min(d))
+                alone += not any(nb[e, t, i, j] for j in range(N) if j != i)
+                if t == 0:
+                    continue
+                a, b = v[e, t - 1, i].tolist(), v[e, t, i].tolist()
+                na, nb_ = math.hypot(*a), math.hypot(*b)
+                if na > 1e-3 and nb_ > 1e-3:
+                    c = (a[0] * b[0] + a[1] * b[1]) / (na * nb_)
+                    angles.append(math.degrees(math.acos(max(-1.0, min(1.0, c)))))
+        assert got["heading_change"][e].item() == pytest.approx(sum(angles) / len(angles))
+        assert got["nearest"][e].item() == pytest.approx(sum(nearest) / len(nearest))
+        assert got["isolated"][e].item() == pytest.approx(alone / (T * N))

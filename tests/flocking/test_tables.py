@@ -111,7 +111,7 @@ def test_shipped_checkpoints_match_their_commands():
     """Every learned row's checkpoint is in results/, loads, and came from its command.txt."""
     import shlex
 
-    from flocking.train import _parser, config_from_args, load_policy
+    from flocking.train import TrainConfig, _parser, config_from_args, load_policy
 
     for m in tables.METHODS:
         for s in m.seeds:
@@ -121,5 +121,6 @@ def test_shipped_checkpoints_match_their_commands():
             assert argv[:3] == ["python", "-m", "flocking.train"]
             cfg = config_from_args(_parser().parse_args(argv[3:]))
             _, desc = load_policy(run)
-            assert desc["train"] == cfg.to_dict(), run
+            # a run from before a setting existed ran with its default (TrainConfig.from_dict)
+            assert TrainConfig.from_dict(desc["train"]).to_dict() == cfg.to_dict(), run
             assert (run / "metrics.csv").read_text().startswith("iteration,agent_steps")
