@@ -425,27 +425,32 @@ class Factor:
         """The factor product: (phi * psi)(x) = phi(x_phi) psi(x_psi), variables aligned by name.
 
         A product whose entries exceed the float range (about 1.8e308) is refused rather than
-        returned with ``inf`` in it; :class:`~pgm.gibbs.GibbsDistribution` keeps such models in
-        scaled form.
+        returned with ``inf`` in it, and so is one where a product of two positive entries
+        underflows to 0 (below about 4.9e-324), which would put a zero in a factor that must be
+        positive: ``Factor(["A"], [2], [1e-300, 1]) * itself``. :class:`~pgm.gibbs.GibbsDistribution`
+        keeps such models in scaled form, and exact inference in log space.
         """
         if isinstance(other, int | float | np.floating | np.integer) and not isinstance(
             other, bool
         ):
             if not np.isfinite(other) or other <= 0:
                 raise ValueError(f"a factor can only be scaled by a positive number; got {other}")
-            with np.errstate(over="ignore"):
+            with np.errstate(over="ignore", under="ignore"):
                 values = self._values * float(other)
             _check_no_overflow(values, self._variables)
+            _check_no_underflow(values, self._values, None, self._variables)
             return Factor._trusted(
                 self._variables, self._cardinality, values, self._allow_zero, self._names
             )
         if not isinstance(other, Factor):
             return NotImplemented
         variables, cardinality = self._union(other)
-        with np.errstate(over="ignore"):
-            values = self._broadcast_to(variables) * other._broadcast_to(variables)
+        mine, theirs = self._broadcast_to(variables), other._broadcast_to(variables)
+        with np.errstate(over="ignore", under="ignore"):
+            values = mine * theirs
         _check_no_overflow(values, variables)
         values = np.broadcast_to(values, cardinality)
+        _check_no_underflow(values, mine, theirs, variables)
         return Factor._trusted(
             variables,
             cardinality,
@@ -683,6 +688,26 @@ def _check_no_overflow(values: np.ndarray, variables: tuple[Variable, ...]) -> N
             "1.8e308); multiply energies instead (psi = -log phi adds), or put the factors in a "
             "GibbsDistribution, whose probability(), joint() and log_partition_function() are "
             "computed in scaled form"
+        )
+
+
+def _check_no_underflow(
+    values: np.ndarray, a: np.ndarray, b: np.ndarray | None, variables: tuple[Variable, ...]
+) -> None:
+    """Refuse a product ``values = a * b`` (or ``a`` times a positive number) with a zero where
+    neither operand has one: an underflow, not a zero of a probability table."""
+    zero = values == 0
+    if not zero.any():
+        return
+    zero = zero & np.broadcast_to(a != 0, values.shape)
+    if b is not None:
+        zero = zero & np.broadcast_to(b != 0, values.shape)
+    if zero.any():
+        raise ValueError(
+            f"the factor product over {variables} underflows the float range (a product of "
+            f"positive entries is below 4.9e-324, at {_first(zero, variables)}): it would hold a "
+            "0 where both factors are positive; multiply energies instead (psi = -log phi adds), "
+            "or put the factors in a GibbsDistribution, whose inference works in log space"
         )
 
 

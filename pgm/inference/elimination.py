@@ -15,7 +15,12 @@ cheapest of the greedy *min-fill* order and the variables' own order (see
 
 Every intermediate table is held as log phi, each product is formed as an ``einsum`` of the shifted
 tables exp(log phi - max log phi) and the shifts are added back in log space, so partition functions
-far beyond the float range (a 64 x 64 Ising grid has log Z of order 10^4) stay exact.
+far beyond the float range (a 64 x 64 Ising grid has log Z of order 10^4) stay exact. A table
+whose own range is wider than the floats' (1e-300 beside 1e300, where a shifted entry would
+underflow to 0) also keeps its logs, and the steps that read it are taken in log space (a sum of
+log tables, then a log-sum-exp), as is any step whose shifted product comes too close to
+underflow: so any positive model whose log Z is finite gets exact marginals and log Z, whatever
+the range of its factors (issue 24).
 
 Queries on one model share what does not change between them: the order, each query's planned
 einsum steps, and the model's own forward pass, whose results a query reuses wherever its steps
@@ -54,11 +59,26 @@ class _Table(NamedTuple):
     The scale keeps products of many factors inside the float range without taking logs and
     exponentials of every table at every step: each step multiplies the scaled tables (entries at
     most 1) with one ``einsum``, rescales the result by its largest entry, and adds the scales.
+
+    A table whose own range is wider than the floats' (an entry below ``_TINY`` times the largest:
+    1e-300 beside 1e300) cannot be held scaled without its small entries underflowing to 0; it
+    also keeps ``logs`` = log ``values``, exact, and every step that reads it is taken in log
+    space. So any positive model whose log Z is finite gets exact marginals and log Z.
     """
 
     vars: tuple[Variable, ...]
     values: np.ndarray
     log_scale: float
+    logs: np.ndarray | None = None  # log values (-inf at zeros), where values alone underflow
+
+
+#: Smallest entry, relative to the largest, that a scaled table holds without also keeping its
+#: logs; and the smallest entry a scaled einsum may return before its step is redone in logs. The
+#: terms an einsum drops to underflow are each below 2.3e-308 and there are at most
+#: MAX_TABLE_ENTRIES = 2^24 of them: an absolute error below 4e-301, a relative one below 4e-21
+#: for any entry of at least 1e-280.
+_TINY = 1e-280
+_LOG_TINY = math.log(_TINY)
 
 
 #: Largest table one elimination step may build (2^24 doubles = 128 MiB).
@@ -71,7 +91,18 @@ def _scaled(variables: tuple[Variable, ...], values: np.ndarray, log_scale: floa
     m = float(values.max())
     if not m > 0:  # an all-zero table (possible only with allow_zero factors)
         return _Table(variables, np.zeros_like(values, dtype=np.float64), -math.inf)
-    return _Table(variables, values / m, log_scale + math.log(m))
+    scaled = values / m
+    return _Table(variables, scaled, log_scale + math.log(m), _logs_if_wide(values, scaled, m))
+
+
+def _logs_if_wide(values: np.ndarray, scaled: np.ndarray, m: float) -> np.ndarray | None:
+    """log(values / m), exact, where ``scaled = values / m`` holds a positive entry below _TINY
+    (underflowed or about to); else None."""
+    positive = values > 0
+    if not (positive & (scaled < _TINY)).any():
+        return None
+    with np.errstate(divide="ignore"):
+        return np.log(values) - math.log(m)
 
 
 def _tables(factors: Iterable[Factor], evidence: Mapping[Variable, int]) -> list[_Table]:
@@ -83,8 +114,19 @@ def _tables(factors: Iterable[Factor], evidence: Mapping[Variable, int]) -> list
             r = f.reduce(evidence)
             tables.append(_scaled(r.variables, r.values))
         else:
-            tables.append(_Table(f.variables, *f.scaled_values()))
+            scaled, log_m = f.scaled_values()
+            logs = _logs_if_wide(f.values, scaled, math.exp(log_m)) if log_m > -math.inf else None
+            tables.append(_Table(f.variables, scaled, log_m, logs))
     return tables
+
+
+def _low(t: _Table) -> float:
+    """log of the smallest positive entry of a scaled table (0 for a table without one)."""
+    m = float(t.values.min())
+    if m > 0:
+        return math.log(m)
+    positive = t.values[t.values > 0]
+    return math.log(float(positive.min())) if positive.size else 0.0
 
 
 def _check_size(
@@ -139,6 +181,8 @@ def _combine(
             constant *= float(t.values)
     if not math.isfinite(scale) or constant == 0.0:
         return _Table(out_vars, np.zeros([card[v] for v in out_vars]), -math.inf)
+    if any(t.logs is not None for t in tables):  # wider than the floats: the step in logs
+        return _combine_in_logs(tables, out_vars, card, scale)
     if operands:
         expr = ",".join(spec) + "->" + "".join(letters[v] for v in out_vars)
         # No path optimisation: a single pass costs the clique size, which is already bounded,
@@ -146,8 +190,12 @@ def _combine(
         out = np.einsum(expr, *operands, optimize=False)
     else:
         out = np.ones([card[v] for v in out_vars])
-    if not out.all() and all(t.values.all() for t in tables):
-        return _combine_in_logs(tables, out_vars, card, scale)  # underflow, not true zeros
+    # Exact as it is when no product of positive entries can fall below _TINY (zeros in the
+    # result are then true zeros); a positive model's result is also exact when its smallest
+    # entry is at least _TINY (see _TINY). Anything else is redone in logs.
+    if sum(_low(t) for t in tables if t.vars) + math.log(constant) < _LOG_TINY:
+        if not (out.min() >= _TINY and all(t.values.all() for t in tables)):
+            return _combine_in_logs(tables, out_vars, card, scale)
     return _scaled(out_vars, out * constant, scale)
 
 
@@ -171,8 +219,11 @@ def _log_product(
     full = tuple(dict.fromkeys([v for t in tables for v in t.vars] + list(out_vars)))
     total = np.zeros([card[v] for v in full])  # out_vars no table holds stay constant (0 in logs)
     for t in tables:
-        with np.errstate(divide="ignore"):
-            log_t = np.log(t.values)
+        if t.logs is not None:
+            log_t = t.logs
+        else:
+            with np.errstate(divide="ignore"):
+                log_t = np.log(t.values)
         perm = np.transpose(log_t, [t.vars.index(v) for v in full if v in t.vars])
         total = total + perm.reshape([card[v] if v in t.vars else 1 for v in full])
     return full, total
@@ -188,7 +239,10 @@ def _from_logs(
     m = float(result.max())
     if not (math.isfinite(m) and math.isfinite(scale)):  # every entry zero
         return _Table(out_vars, np.zeros(result.shape), -math.inf)
-    return _Table(out_vars, np.exp(result - m), scale + m)
+    shifted = result - m
+    values = np.exp(shifted)
+    wide = bool((np.isfinite(shifted) & (shifted < _LOG_TINY)).any())
+    return _Table(out_vars, values, scale + m, shifted if wide else None)
 
 
 def _combine_max(
@@ -392,7 +446,11 @@ def _eliminate(
         if keep_steps:
             joint = _combine(involved, clique, card)
             steps.append((v, joint))
-            message = _scaled(rest, joint.values.sum(axis=clique.index(v)), joint.log_scale)
+            if joint.logs is not None:
+                summed = _logsumexp(joint.logs, (clique.index(v),))
+                message = _from_logs(rest, summed, rest, joint.log_scale)
+            else:
+                message = _scaled(rest, joint.values.sum(axis=clique.index(v)), joint.log_scale)
         else:  # the einsum sums v out itself: no clique table
             message = _combine(involved, rest, card)
         live[next_id] = message
@@ -403,6 +461,8 @@ def _eliminate(
 
 
 def _log_total(t: _Table) -> float:
+    if t.logs is not None:
+        return float(_logsumexp(t.logs, tuple(range(t.logs.ndim)))) + t.log_scale
     total = float(t.values.sum())
     return math.log(total) + t.log_scale if total > 0 else -math.inf
 
@@ -558,10 +618,16 @@ def _normalised(
     routine: str,
     names: Mapping[Variable, tuple[str, ...]] | None = None,
 ) -> Factor:
-    total = t.values.sum()
-    if not total > 0:
-        raise zero_probability(routine, evidence)
-    p = t.values / total
+    if t.logs is not None:  # P = exp(log t - log sum t), each entry to full precision
+        log_total = _logsumexp(t.logs, tuple(range(t.logs.ndim)))
+        if log_total == -math.inf:
+            raise zero_probability(routine, evidence)
+        p = np.exp(t.logs - log_total)
+    else:
+        total = t.values.sum()
+        if not total > 0:
+            raise zero_probability(routine, evidence)
+        p = t.values / total
     return Factor._trusted(t.vars, tuple(card[v] for v in t.vars), p, bool(np.any(p == 0)), names)
 
 
@@ -999,9 +1065,12 @@ def forward_sample(
     out = np.zeros((n, len(variables)), dtype=np.int64)
     for v, step in reversed(steps):
         others = [u for u in step.vars if u != v]
-        t = np.moveaxis(step.values, step.vars.index(v), -1)  # axes: others..., v
+        table = step.values if step.logs is None else step.logs
+        t = np.moveaxis(table, step.vars.index(v), -1)  # axes: others..., v
         idx = tuple(out[:, col[u]] for u in others)
         p = t[idx] if others else np.broadcast_to(t, (n, card[v]))
+        if step.logs is not None:  # each row relative to its largest entry
+            p = np.exp(p - p.max(axis=1, keepdims=True))
         cdf = np.cumsum(p, axis=1)
         u = rng.random((n, 1)) * cdf[:, -1:]
         out[:, col[v]] = np.minimum((cdf < u).sum(axis=1), card[v] - 1)

@@ -59,6 +59,8 @@ True
 
 from __future__ import annotations
 
+import math
+import warnings
 import weakref
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -68,10 +70,18 @@ import numpy as np
 from pgm.factor import Factor, Variable, state_names
 from pgm.gibbs import GibbsDistribution
 from pgm.grid import GridMRF
-from pgm.inference.common import check_evidence, has_zeros
-from pgm.inference.elimination import check_possible
+from pgm.inference.common import check_evidence, has_zeros, zero_probability
+from pgm.inference.elimination import check_possible, forward_sample, log_partition_function
 
 Callback = Callable[[int, np.ndarray], None]
+
+#: gibbs_sampling warns when several chains disagree by more than this (Gelman-Rubin R-hat),
+#: once each chain has at least R_HAT_MIN_SAMPLES samples: with fewer, R-hat mostly measures how
+#: correlated a chain's few samples are, not whether the chains agree.
+R_HAT_WARN = 1.1
+R_HAT_MIN_SAMPLES = 20
+#: Most entries of one slice of samples that r_hat turns into state indicators at a time.
+_R_HAT_CHUNK = 1 << 22
 
 
 # -- the result ----------------------------------------------------------------------------------
@@ -140,6 +150,43 @@ class GibbsSamples:
             )
         k = ks.pop()
         return np.stack([(self.samples == s).mean(axis=(0, 1)) for s in range(k)], axis=-1)
+
+    def r_hat(self) -> dict[Variable, float]:
+        """Gelman-Rubin potential scale reduction R-hat of every sampled (non-evidence) variable.
+
+        For each state k of a variable, the indicator [x = k] of chain j has mean p_j over its n
+        samples and within-chain variance s_j^2 = n p_j (1 - p_j) / (n - 1). With W the mean of
+        the s_j^2 and B = n Var_j(p_j) (the between-chain variance, ddof 1),
+
+            R-hat = sqrt(((n - 1) / n W + B / n) / W),
+
+        close to 1 when the chains agree; the variable's value is the largest over its states.
+        Chains that each sit still (W = 0) give 1 if they agree and inf if they do not. Needs at
+        least two chains of two samples (a ValueError otherwise).
+        """
+        m, n = self.n_chains, self.n_samples
+        if m < 2 or n < 2:
+            raise ValueError(
+                f"r_hat needs at least 2 chains of 2 samples; got {m} chains of {n} samples"
+            )
+        free = [j for j, v in enumerate(self.variables) if v not in self.evidence]
+        out: dict[Variable, float] = {}
+        step = max(1, _R_HAT_CHUNK // (m * n))
+        for lo in range(0, len(free), step):
+            cols = free[lo : lo + step]
+            x = self.samples[:, :, cols]
+            worst = np.ones(len(cols))
+            for k in range(max(self.cardinality[j] for j in cols)):
+                p = (x == k).mean(axis=1)  # [m, cols]
+                w = (n * p * (1.0 - p) / (n - 1)).mean(axis=0)
+                b = n * p.var(axis=0, ddof=1)
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    r = np.sqrt(((n - 1) / n * w + b / n) / w)
+                r = np.where(w > 0, r, np.where(b > 0, np.inf, 1.0))
+                worst = np.maximum(worst, r)
+            for j, r in zip(cols, worst, strict=True):
+                out[self.variables[j]] = float(r)
+        return out
 
     def grid(self) -> np.ndarray:
         """The samples as images, ``[n_chains, n_samples, rows, cols]`` (grid models only)."""
@@ -462,6 +509,59 @@ def _initial_state(
     return x
 
 
+def _positive_start(
+    factors: Sequence[Factor],
+    variables: tuple[Variable, ...],
+    x: np.ndarray,
+    init: np.ndarray | Mapping[Variable, int] | None,
+    evidence: Mapping[Variable, int],
+    rng: np.random.Generator,
+) -> None:
+    """Redraw, in place, the randomly drawn part of every chain's start that has probability
+    zero, exactly from P(x_random | x_given) by elimination and backward sampling (a model with
+    zeros only: a uniformly random start may break one of its constraints, A = B = C by np.eye
+    factors). What the caller gave (an ``init`` array, an ``init`` dict's values, the evidence)
+    is kept as it is; such a start of probability zero is refused by the first update."""
+    if isinstance(init, Mapping):
+        given = {**dict(init), **dict(evidence)}
+    elif init is None:
+        given = dict(evidence)
+    else:
+        return  # the whole start is the caller's
+    drawn = [v for v in variables if v not in given]
+    if not drawn:
+        return
+    col = {v: j for j, v in enumerate(variables)}
+    log_p = np.zeros(x.shape[0])
+    with np.errstate(divide="ignore"):
+        for f in factors:
+            log_p += np.log(f.values[tuple(x[:, col[u]].astype(np.int64) for u in f.variables)])
+    bad = np.flatnonzero(np.isneginf(log_p))
+    if not bad.size:
+        return
+    reduced = [f.reduce(given) for f in factors]
+    try:
+        if log_partition_function(reduced) == -math.inf:
+            if isinstance(init, Mapping):
+                raise ValueError(
+                    f"Gibbs sampling: init {dict(init)} has probability zero"
+                    + (f" given the evidence {dict(evidence)}" if evidence else "")
+                    + ": no state of the other variables completes it"
+                )
+            raise zero_probability("Gibbs sampling", evidence)
+        draws = forward_sample(reduced, drawn, bad.size, rng)
+    except ValueError as err:
+        if "too large for exact inference" not in str(err) and "induced width" not in str(err):
+            raise
+        raise ValueError(
+            f"Gibbs sampling: the random start of {bad.size} chain(s) has probability zero, and "
+            "the model is too wide to draw one of positive probability exactly; pass init= "
+            "with a state of positive probability"
+        ) from None
+    for i, v in enumerate(drawn):
+        x[bad, col[v]] = draws[:, i]
+
+
 def gibbs_sampling(
     model: GibbsDistribution | Iterable[Factor],
     n_samples: int,
@@ -498,7 +598,9 @@ def gibbs_sampling(
         Initial state: ``None`` (uniformly random), an integer array ``[n_variables]`` or
         ``[n_chains, n_variables]`` (columns follow ``model.variables``; for a grid also
         ``[rows, cols]`` or ``[n_chains, rows, cols]``), or a dict of some variables' values (the rest
-        random). Evidence overrides it.
+        random). Evidence overrides it. In a model with zeros, a chain whose random start has
+        probability zero has its random part redrawn exactly from P(x_random | the rest), so the
+        chain starts where the model puts mass.
     method:
         ``"auto"`` (checkerboard for a GridMRF, else generic), ``"generic"`` or ``"checkerboard"``.
     callback:
@@ -511,6 +613,10 @@ def gibbs_sampling(
     -------
     GibbsSamples
         ``samples[chain, t, j]`` is the state of ``variables[j]`` in the t-th kept sample.
+
+    With two chains or more, of ``R_HAT_MIN_SAMPLES`` = 20 samples or more, it warns
+    (RuntimeWarning) when they disagree: when some variable's R-hat (:meth:`GibbsSamples.r_hat`)
+    exceeds ``R_HAT_WARN`` = 1.1, as chains stuck in different modes do.
     """
     _check_count(n_samples, "n_samples", 1)
     _check_count(burn_in, "burn_in", 0)
@@ -537,6 +643,8 @@ def gibbs_sampling(
     col = {v: j for j, v in enumerate(variables)}
     for v, value in evidence.items():
         x[:, col[v]] = value
+    if not use_grid and has_zeros(model.factors):
+        _positive_start(model.factors, variables, x, init, evidence, rng)
     out = np.empty((n_chains, n_samples, len(variables)), dtype=dtype)
     grid_shape = model.shape if is_grid else None
 
@@ -564,4 +672,17 @@ def gibbs_sampling(
             sweep += 1
             if t >= 0 and (t + 1) % thin == 0:
                 out[:, t // thin] = x
-    return GibbsSamples(variables, out, tuple(int(k) for k in card), grid_shape, evidence)
+    result = GibbsSamples(variables, out, tuple(int(k) for k in card), grid_shape, evidence)
+    if n_chains >= 2 and n_samples >= R_HAT_MIN_SAMPLES and len(evidence) < len(variables):
+        r_hat = result.r_hat()
+        worst = max(r_hat, key=r_hat.__getitem__)
+        if not r_hat[worst] <= R_HAT_WARN:
+            warnings.warn(
+                f"Gibbs sampling: the {n_chains} chains disagree (R-hat = {r_hat[worst]:.3g} for "
+                f"{worst!r}, above {R_HAT_WARN}): they have not mixed, so the pooled marginals "
+                "are not to be trusted; run longer, or the model has modes the sampler does not "
+                "cross (GibbsSamples.r_hat() gives every variable's)",
+                RuntimeWarning,
+                stacklevel=2,
+            )
+    return result

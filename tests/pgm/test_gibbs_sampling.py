@@ -183,6 +183,7 @@ def test_evidence_generic_example_2_1():
     assert s.marginal("C").values[1] == pytest.approx(20 / 520, abs=0.006)
 
 
+@pytest.mark.filterwarnings("ignore:Gibbs sampling.*chains disagree")  # 3 short chains
 @pytest.mark.parametrize("method", ["generic", "checkerboard"])
 def test_seeding_is_reproducible(method):
     g = ising_grid(4, 5, coupling=0.4)
