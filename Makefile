@@ -50,6 +50,19 @@ exercise: setup
 	@test -n "$(N)" || { echo "usage: make exercise N=3.1  (python -m book.exercises list shows them)"; exit 1; }
 	@$(PY) -m book.exercises check $(N)
 
+# The design search of issue 21 on validation episodes (flocking/tune.py; `tune` extra):
+# `make tune ARGS="--trials 16 --budget 4e6"`; on a cluster, ARGS="--address ray://host:10001".
+TUNE_STAMP := $(VENV)/.installed-tune
+ARGS ?=
+
+$(TUNE_STAMP): $(STAMP)
+	$(PY) -m pip install --quiet --disable-pip-version-check -e '.[dev,tune]'
+	@touch $@
+
+.PHONY: tune
+tune: $(TUNE_STAMP)
+	$(PY) -m flocking.tune $(ARGS)
+
 # The `# %%` scripts as .ipynb copies under runs/notebooks/ (book/notebooks.py; `notebooks` extra).
 NOTEBOOKS_STAMP := $(VENV)/.installed-notebooks
 

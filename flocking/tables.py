@@ -66,6 +66,7 @@ class Method:
     args: tuple[str, ...]
     seeds: tuple[int, ...] = (0, 1, 2)
     train_on: tuple[tuple[int, int], ...] = TRAIN_CONFIGURATIONS
+    budget: float | None = None  # agent-steps per run; None: the tables' --budget
 
     def run_name(self, seed: int) -> str:
         slug = self.name.lower()
@@ -89,7 +90,7 @@ class Method:
             "--envs",
             str(envs),
             "--agent-steps",
-            f"{budget:g}",
+            f"{self.budget if self.budget is not None else budget:g}",
             "--threads",
             "1",
             "--name",
@@ -130,6 +131,30 @@ METHODS: tuple[Method, ...] = (
             "--critic",
             "central",
         ),
+    ),
+    # Issue 21: Reynolds plus a learned, bounded correction (flocking.train --base reynolds),
+    # trained with PPO on the tuned Gibbs reward. The design (no entropy bonus, σ0 = 0.1,
+    # velocity matching c_k = 0.5) was chosen one change at a time on the validation episodes;
+    # the ablation table is in the issue's note.
+    Method(
+        "Residual Reynolds (ours)",
+        (
+            "--scheme",
+            "gibbs",
+            "--policy",
+            "mlp",
+            "--coefficients",
+            "tuned",
+            "--base",
+            "reynolds",
+            "--init-std",
+            "0.1",
+            "--ppo",
+            "ent_coef=0.0",
+            "--gibbs",
+            "c_k=0.5",
+        ),
+        budget=6e6,
     ),
 )
 

@@ -563,6 +563,19 @@ def write_learning_curves(path: Path, rows: list[dict[str, Any]], name: str) -> 
     return path
 
 
+def iterations(cfg: TrainConfig) -> int:
+    """The run's PPO iterations: its budget in whole rounds of episodes (at least one round)."""
+    ppo_cfg = cfg.ppo_config()
+    T = cfg.episode_length
+    per_round = max(T // ppo_cfg.n_steps, 1)
+    mean_agents = sum(n for n, _ in cfg.configurations()) / len(cfg.configurations())
+    return max(
+        per_round,
+        math.ceil(cfg.agent_steps / (ppo_cfg.n_steps * cfg.n_envs * mean_agents) / per_round)
+        * per_round,
+    )
+
+
 def train(
     cfg: TrainConfig,
     out_dir: str | Path,
@@ -571,11 +584,14 @@ def train(
     resume: bool = True,
     log: Any = print,
     stop_after: int | None = None,
+    snapshot: bool = False,
 ) -> dict[str, Any]:
     """Train (or resume) the run ``cfg`` into ``out_dir``; returns the last metrics row.
 
     ``stop_after`` ends the process's work after that many iterations *of this call* (tests use it
-    to simulate a killed run; the checkpoint then is the last one written).
+    to simulate a killed run; the checkpoint then is the last one written). With ``snapshot`` a
+    run stopped so also writes its policy so far to ``policy.pt`` (`flocking.tune` scores trials
+    between pieces; the finished run overwrites it).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -594,12 +610,7 @@ def train(
     if T % ppo_cfg.n_steps:
         raise ValueError(f"n_steps = {ppo_cfg.n_steps} must divide the episode length T = {T}")
     per_round = T // ppo_cfg.n_steps  # iterations per round of episodes
-    mean_agents = sum(n for n, _ in cfg.configurations()) / len(envs)
-    total = max(
-        per_round,
-        math.ceil(cfg.agent_steps / (ppo_cfg.n_steps * cfg.n_envs * mean_agents) / per_round)
-        * per_round,
-    )
+    total = iterations(cfg)
     ppo = PPO(env, policy, ppo_cfg, total_iterations=total, device=device)
     description = _run_description(cfg, policy)
     ckpt_path = out / "checkpoint.pt"
@@ -674,7 +685,12 @@ def train(
             )
             _write_csv(out / "metrics.csv", rows)
         done_here += 1
-        if stop_after is not None and done_here >= stop_after:
+        if stop_after is not None and done_here >= stop_after and ppo.iteration < total:
+            if snapshot:
+                _save_atomic(
+                    {"policy": policy.state_dict(), "config": json.dumps(description)},
+                    out / "policy.pt",
+                )
             return row
     _save_atomic(
         {"policy": policy.state_dict(), "config": json.dumps(description)}, out / "policy.pt"

@@ -102,7 +102,8 @@ def test_every_method_has_a_command_that_trains_it():
         argv = m.command(0, "runs", budget=1e6, envs=8)[3:]
         cfg = config_from_args(_parser().parse_args(argv))
         assert cfg.configurations() == m.train_on and cfg.n_envs == 8
-        assert cfg.agent_steps == 1_000_000 and argv[argv.index("--name") + 1] == m.run_name(0)
+        assert cfg.agent_steps == (m.budget or 1_000_000)  # a method's own budget, or the tables'
+        assert argv[argv.index("--name") + 1] == m.run_name(0)
     names = [m.run_name(s) for m in tables.METHODS for s in m.seeds]
     assert len(set(names)) == len(names)
 
