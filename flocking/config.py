@@ -158,7 +158,14 @@ class FlockingConfig:
     gibbs_magnitudes: tuple[float, ...] = field(default=(0.5, 1.5, 3.0))
 
     def __post_init__(self) -> None:
-        for name in ("n_agents", "n_obstacles", "episode_length", "substeps", "lidar_rays"):
+        for name in (
+            "n_agents",
+            "n_obstacles",
+            "episode_length",
+            "substeps",
+            "lidar_rays",
+            "spawn_max_rounds",
+        ):
             value = getattr(self, name)
             if not isinstance(value, int) or isinstance(value, bool):
                 raise ValueError(f"{name} must be an int, got {value!r}")

@@ -86,6 +86,18 @@ def _check(positions, velocities, obstacles, target_position, target_velocity) -
         raise ValueError(
             f"velocities {tuple(velocities.shape)} != positions {tuple(positions.shape)}"
         )
+    inputs = {
+        "positions": positions,
+        "velocities": velocities,
+        "obstacles": obstacles,
+        "target_position": target_position,
+        "target_velocity": target_velocity,
+    }
+    # one device sync for all five: a NaN or infinite input would give NaN accelerations
+    finite = torch.stack([torch.isfinite(x).all() for x in inputs.values()])
+    if not bool(finite.all()):
+        bad = [name for name, ok in zip(inputs, finite.tolist(), strict=True) if not ok]
+        raise ValueError(f"controller inputs must be finite; NaN or infinite values in {bad}")
 
 
 # --------------------------------------------------------------------------------------------------

@@ -100,7 +100,36 @@ from flocking.rewards import RewardInputs, RewardScheme, make_reward_scheme
 from flocking.sensors import _lidar, ray_directions
 from flocking.world import World
 
-__all__ = ["FlockingEnv"]
+__all__ = ["FlockingEnv", "check_device"]
+
+
+def check_device(device: str | torch.device) -> torch.device:
+    """``device`` as a ``torch.device`` that can hold the simulation's data, or a ValueError
+    naming the problem (an unknown name, CUDA or MPS not available here, the data-less meta)."""
+    try:
+        dev = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device {device!r} is not a torch device ({exc})") from None
+    if dev.type == "cuda" and not torch.cuda.is_available():
+        build = (
+            "this torch build has no CUDA support"
+            if torch.version.cuda is None
+            else f"torch built for CUDA {torch.version.cuda} finds no GPU"
+        )
+        raise ValueError(
+            f"device {str(device)!r}: CUDA is not available on this machine ({build}); "
+            "use device='cpu'"
+        )
+    if dev.type == "cuda" and dev.index is not None and dev.index >= torch.cuda.device_count():
+        raise ValueError(
+            f"device {str(device)!r}: this machine has {torch.cuda.device_count()} CUDA device(s)"
+        )
+    if dev.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device {str(device)!r}: MPS is not available on this machine")
+    if dev.type == "meta":
+        raise ValueError("device 'meta' holds shapes only, no values: the simulation needs data")
+    return dev
+
 
 Observation = Tensor | dict[str, Tensor]
 
@@ -206,7 +235,7 @@ class FlockingEnv:
             raise ValueError(f"seed must be an int or None, got {seed!r}")
         n_envs = int(n_envs)
         self.config = config if config is not None else FlockingConfig()
-        self.device = torch.device(device)
+        self.device = check_device(device)
         self.n_envs = n_envs
         self.num_envs = n_envs  # Gymnasium's name
         self.generator = torch.Generator(device=self.device)
@@ -559,14 +588,19 @@ class FlockingEnv:
             raise ValueError("action_distributions must sum to 1 over the last dimension")
         return d
 
-    def _as_actions(self, actions: Any) -> Tensor:
+    def _as_actions(self, actions: Any, name: str = "actions") -> Tensor:
         if isinstance(actions, np.ndarray):  # e.g. env.action_space.sample()
             if actions.dtype == object:
-                raise ValueError("actions must be a numeric array, got dtype object")
+                raise ValueError(f"{name} must be a numeric array, got dtype object")
             return torch.from_numpy(actions).to(self.device)
         if not isinstance(actions, Tensor):
             raise TypeError(
-                f"actions must be a torch.Tensor or numpy array, got {type(actions).__name__}"
+                f"{name} must be a torch.Tensor or numpy array, got {type(actions).__name__}"
+            )
+        if actions.device.type == "meta":
+            raise ValueError(
+                f"{name} are on the meta device (shapes only, no values); give them on "
+                f"{self.device}"
             )
         return actions
 
@@ -632,7 +666,7 @@ class FlockingEnv:
         return self._observe(dist, nbrs), self._state_info(nbrs)
 
     def step(
-        self, actions: Tensor | np.ndarray, action_distributions: Tensor | None = None
+        self, actions: Tensor | np.ndarray, action_distributions: Tensor | np.ndarray | None = None
     ) -> tuple[Observation, Tensor, Tensor, Tensor, dict[str, Any]]:
         """One step of every environment; see the module docstring for shapes and autoreset."""
         if not self._ready:
@@ -652,7 +686,8 @@ class FlockingEnv:
             next_dist = next_table[:-1].view(*actions.shape, self.n_actions)
         elif self.discrete:
             acc = self._accelerations(actions)
-            next_dist = self._check_distributions(action_distributions, actions)
+            dists = self._as_actions(action_distributions, "action_distributions")
+            next_dist = self._check_distributions(dists, actions)
         else:
             acc = self._accelerations(actions)
             if action_distributions is not None:
