@@ -6,8 +6,10 @@ VMAS's drag), Definitions 6.1 (success rate) and 6.2 (flocking order) on small c
 classical controllers (Reynolds; Olfati-Saber with obstacle avoidance) through the same simulator
 on the report's seven (robots, obstacles) configurations, and evaluates our learned methods from the
 checkpoints shipped in ``results/`` (the simple method and PPO-AA with the report's constants and
-with ours, PPO-AA with a centralised critic), printing success rate, flocking order and tracking
-distance beside the report's PPO-AA and simple-method rows. It then records our PPO-AA flocking with
+with ours, PPO-AA with a centralised critic, and Reynolds with a learned residual correction),
+printing success rate, flocking order, cohesion and tracking distance (with 95 % intervals, and
+▲ / ▼ where a row beats or trails Reynolds on the same episodes) beside the report's PPO-AA and
+simple-method rows. It then records our PPO-AA flocking with
 30 robots among 50 obstacles (``runs/chapter6_flock.rrd``, Figure 6.2's view) and draws the shipped
 runs' learning curves (``runs/figure_6_1.rrd``, Figure 6.1's counterpart, from results/*/metrics.csv). ``--episodes`` sets
 the episodes per configuration (the report uses 10; the default here is 2 so that the script runs
@@ -148,7 +150,7 @@ def target_section(book: Checks) -> None:
 
 
 # %%
-def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> None:
+def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> list:
     book.section(
         f"Classical controllers on the report's configurations ({episodes} episode(s) each)"
     )
@@ -156,10 +158,21 @@ def controllers(book: Checks, episodes: int, steps: int | None, seed: int) -> No
     print(format_table(results))
     worst = min(r.success_mean for r in results)
     book.show("lowest success rate of a classical controller", worst)
+    return results
 
 
-def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds: bool) -> None:
-    """Our learned rows, evaluated now from the checkpoints shipped in results/."""
+def learned(
+    book: Checks,
+    episodes: int,
+    steps: int | None,
+    seed: int,
+    all_seeds: bool,
+    reference: list | None = None,
+) -> None:
+    """Our learned rows, evaluated now from the checkpoints shipped in results/, each compared
+    with Reynolds on the same episodes (``reference``: the controllers' rows) where given."""
+    from flocking.evaluation import compare
+
     from flocking.tables import METHODS, RESULTS, evaluate_runs
 
     book.section(
@@ -173,7 +186,8 @@ def learned(book: Checks, episodes: int, steps: int | None, seed: int, all_seeds
         print(f"no shipped checkpoints for {missing}: run python -m flocking.tables --train --ship")
         return
     rows, notes = evaluate_runs(methods, RESULTS, episodes=episodes, seed=seed, steps=steps)
-    print(format_table(rows, notes=notes))
+    reynolds = [r for r in reference or [] if r.method == "Reynolds"]
+    print(format_table(compare(reynolds + rows), notes=notes))
     if not all_seeds:
         print("(first training seed of each method; --all-seeds pools every shipped seed)")
     best = max(r.success_mean for r in rows if r.method.startswith("PPO-AA (ours, tuned)"))
@@ -353,8 +367,8 @@ def main(argv: list[str] | None = None) -> Checks:
     definitions(book)
     table_6_2_reading(book)
     target_section(book)
-    controllers(book, args.episodes, args.steps, args.seed)
-    learned(book, args.episodes, args.steps, args.seed, args.all_seeds)
+    reference = controllers(book, args.episodes, args.steps, args.seed)
+    learned(book, args.episodes, args.steps, args.seed, args.all_seeds, reference)
     print()
     book.summary()
     return book

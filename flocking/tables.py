@@ -306,7 +306,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--envs", type=int, default=32)
     p.add_argument("--methods", nargs="*", default=None, help="substrings of method names")
     p.add_argument("--configs", default="all", help="'all' or e.g. '10,20 30,50'")
-    p.add_argument("--ship", action="store_true", help="copy the trained runs into results/")
+    p.add_argument(
+        "--ship", action="store_true", help="copy the trained runs and tables.txt into results/"
+    )
     args = p.parse_args(argv)
     from flocking.evaluate import parse_configs
 
@@ -358,6 +360,9 @@ def main(argv: list[str] | None = None) -> int:
     (out / "tables.txt").write_text(text + "\n")
     (out / "tables.json").write_text(json.dumps([dataclasses.asdict(r) for r in rows], indent=1))
     print(f"wrote {out / 'tables.txt'} and {out / 'tables.json'}")
+    if args.ship:  # the shipped tables beside the shipped checkpoints
+        (RESULTS / "tables.txt").write_text(text + "\n")
+        print(f"wrote {RESULTS / 'tables.txt'}")
     return 0
 
 

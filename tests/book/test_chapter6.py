@@ -64,7 +64,8 @@ def test_figure_6_1_learning_curves_from_the_shipped_runs(tmp_path):
 
     path = chapter6.learning_curves_recording(tmp_path / "figure_6_1.rrd")
     rows = recording_rows(path)
-    for scheme, methods in (("simple", METHODS[:2]), ("gibbs", METHODS[2:])):
+    for scheme, prefix in (("simple", "Simple method"), ("gibbs", "PPO-AA")):
+        methods = [m for m in METHODS if m.name.startswith(prefix)]  # Figure 6.1's two rows
         for n_robots, n_obstacles in ((10, 20), (30, 50)):
             plot = f"/figure_6_1/{scheme}_{n_robots}_{n_obstacles}"
             assert rows[f"{plot}/axes/titles"] == 1
