@@ -172,7 +172,6 @@ def learned(
     """Our learned rows, evaluated now from the checkpoints shipped in results/, each compared
     with Reynolds on the same episodes (``reference``: the controllers' rows) where given."""
     from flocking.evaluation import compare
-
     from flocking.tables import METHODS, RESULTS, evaluate_runs
 
     book.section(
