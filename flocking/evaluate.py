@@ -45,11 +45,18 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
     sampling realises their average over steps (in our runs argmax lowered flocking order and
     tracking on every configuration tried). ``True``/``False`` force the mode or sampling.
     """
-    from flocking.train import TrainConfig, load_policy, make_base, make_reward
+    from flocking.train import RunError, TrainConfig, load_policy, make_base, make_reward
 
     policy, desc = load_policy(run)
-    train = desc["train"]
-    cfg = TrainConfig.from_dict(train)
+    try:
+        train = desc["train"]
+        cfg = TrainConfig.from_dict(train)
+        FlockingConfig(**desc["flocking"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RunError(
+            f"{Path(run) / 'policy.pt'} is damaged: its description is not a training run's "
+            f"({type(exc).__name__}: {exc}); retrain the run"
+        ) from None
 
     def reward(config: FlockingConfig) -> Any:
         """The run's own training reward (scheme, constants, coefficients, energies, form) for
@@ -81,17 +88,37 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
     return actor, desc
 
 
-def parse_configs(text: str) -> tuple[tuple[int, int], ...]:
-    """``"all"`` or ``"5,10 30,50"`` -> ((5, 10), (30, 50))."""
+def parse_configs(text: str, flag: str = "--configs") -> tuple[tuple[int, int], ...]:
+    """``"all"`` or ``"5,10 30,50"`` -> ((5, 10), (30, 50)): robots >= 1, obstacles >= 0; a
+    refusal (SystemExit) names ``flag``."""
     if text == "all":
         return REPORT_CONFIGURATIONS
     try:
         out = tuple(tuple(int(x) for x in c.split(",")) for c in text.split())
     except ValueError:
         out = ()
-    if not out or any(len(c) != 2 for c in out):
-        raise SystemExit(f"--configs must be 'all' or pairs like '10,20 30,50', got {text!r}")
+    if not out or any(len(c) != 2 or c[0] < 1 or c[1] < 0 for c in out):
+        raise SystemExit(
+            f"{flag} must be 'all' or robots,obstacles pairs like '10,20 30,50' (robots >= 1, "
+            f"obstacles >= 0), got {text!r}"
+        )
     return out  # type: ignore[return-value]
+
+
+def parse_record(text: str) -> tuple[int, int] | None:
+    """``--record``: ``"none"`` or one robots,obstacles pair like ``"30,50"``."""
+    if text == "none":
+        return None
+    try:
+        n, o = (int(x) for x in text.split(","))
+    except ValueError:
+        n, o = 0, -1
+    if n < 1 or o < 0:
+        raise SystemExit(
+            f"--record must be 'none' or one robots,obstacles pair like '30,50' (robots >= 1, "
+            f"obstacles >= 0), got {text!r}"
+        )
+    return n, o
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -119,16 +146,38 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--record-steps", type=int, default=300)
     p.add_argument("--threads", type=int, default=None)
     args = p.parse_args(argv)
+    # every argument is checked before any work, each refusal naming its own flag
+    try:
+        configs = parse_configs(args.configs)
+        record = parse_record(args.record)
+    except SystemExit as exc:
+        p.error(str(exc.code))
+    for flag, value in (
+        ("--episodes", args.episodes),
+        ("--steps", args.steps),
+        ("--record-steps", args.record_steps),
+        ("--threads", args.threads),
+    ):
+        if value is not None and value < 1:
+            p.error(f"{flag} must be >= 1, got {value}")
+    run = Path(args.run)
+    if not run.is_dir():
+        p.error(f"--run {run}: no such directory")
+    if not (run / "policy.pt").is_file():
+        p.error(f"--run {run}: no policy.pt there (the run has not finished, or is not a run)")
     if args.validation:
         args.seed = VALIDATION_SEED
     if args.threads:
         torch.set_num_threads(args.threads)
-    run = Path(args.run)
-    actor, desc = actor_for_run(
-        run, deterministic={"default": None, "mode": True, "sample": False}[args.act]
-    )
+    from flocking.train import RunError
+
+    try:
+        actor, desc = actor_for_run(
+            run, deterministic={"default": None, "mode": True, "sample": False}[args.act]
+        )
+    except RunError as exc:  # a damaged policy.pt, or one beside another run's run.json
+        p.error(f"--run {run}: {exc}")
     train = desc["train"]
-    configs = parse_configs(args.configs)
     if not train.get("shared", True):
         own = (train["agents"], train["obstacles"])
         skipped = [c for c in configs if c[0] != train["agents"]]
@@ -159,10 +208,10 @@ def main(argv: list[str] | None = None) -> int:
             },
         )
     )
-    if args.record != "none":
+    if record is not None:
         from flocking.render import record_episode
 
-        (n, o), *_ = parse_configs(args.record)
+        n, o = record
         config = replace(FlockingConfig(), n_agents=n, n_obstacles=o)
         if train.get("shared", True) or n == train["agents"]:
             path = record_episode(

@@ -16,7 +16,12 @@ episodes, always below ``flocking.evaluation.EVALUATION_SEED``, so no evaluation
 training. Checkpoints are written at episode boundaries (``checkpoint_every`` rounds), so a killed
 run resumes from its last checkpoint (run the same command again) and ends with the same numbers
 as an uninterrupted run. A checkpoint of another configuration is refused, naming the fields that
-differ. A NaN or infinite loss stops the run with a message; the last good checkpoint stays.
+differ; a damaged ``checkpoint.pt`` or ``policy.pt`` (empty, truncated, corrupted, keys missing) is
+refused naming the file. ``--fresh`` ignores the checkpoint but refuses a directory that holds a
+finished run (``policy.pt``) unless ``--overwrite``, which deletes the old run's files first, and
+`load_policy` refuses a ``policy.pt`` whose description is not the directory's ``run.json`` (files
+of two runs), so no evaluation scores another run's policy. ``--name`` is one directory name inside
+``--runs``. A NaN or infinite loss stops the run with a message; the last good checkpoint stays.
 
 The metrics per episode are those of the tables (``flocking.evaluation``): success rate (Def. 6.1),
 flocking order (Def. 6.2, neighbourhoods of radius ``interaction_range``) and the tracking distance
@@ -35,6 +40,7 @@ import math
 import os
 import sys
 import time
+import typing
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -45,7 +51,7 @@ from torch import Tensor
 from flocking.config import FlockingConfig
 from flocking.controllers import Reynolds
 from flocking.energies import GibbsCoefficients
-from flocking.env import FlockingEnv
+from flocking.env import FlockingEnv, check_device
 from flocking.evaluation import EVALUATION_SEED
 from flocking.metrics import neighbour_alignment
 from flocking.policies import AttentionPolicy, MLPPolicy, policy_from_config, simple_obs_scale
@@ -54,6 +60,7 @@ from rl.ppo import PPO, NonFiniteLossError, PPOConfig
 
 __all__ = [
     "EpisodeMetricsEnv",
+    "RunError",
     "TrainConfig",
     "load_policy",
     "main",
@@ -488,13 +495,93 @@ def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any
     }
 
 
-def _differences(a: Any, b: Any, prefix: str = "") -> list[str]:
+def _differences(
+    a: Any, b: Any, prefix: str = "", labels: tuple[str, str] = ("now", "checkpoint")
+) -> list[str]:
     if isinstance(a, dict) and isinstance(b, dict):
         out = []
         for k in sorted(set(a) | set(b)):
-            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.")
+            out += _differences(a.get(k), b.get(k), f"{prefix}{k}.", labels)
         return out
-    return [] if a == b else [f"{prefix.rstrip('.')}: checkpoint {b!r}, now {a!r}"]
+    return [] if a == b else [f"{prefix.rstrip('.')}: {labels[1]} {b!r}, {labels[0]} {a!r}"]
+
+
+class RunError(ValueError):
+    """A run directory that cannot be used as asked: a damaged ``checkpoint.pt`` or ``policy.pt``,
+    a checkpoint of another configuration, files of two different runs, a finished run that
+    ``--fresh`` would overwrite. The message names the file and what to do."""
+
+
+# what each file of a run must hold (key: type), checked on loading
+CHECKPOINT_KEYS: dict[str, type | tuple[type, ...]] = {
+    "run": str,
+    "trainer": dict,
+    "rows": str,
+    "wall_s": (float, int),
+}
+POLICY_KEYS: dict[str, type | tuple[type, ...]] = {"policy": dict, "config": str}
+# the files a run writes (removed by --fresh --overwrite before the new run starts)
+RUN_FILES = ("policy.pt", "checkpoint.pt", "metrics.csv", "training.rrd", "episode.rrd")
+
+
+def _reason(exc: BaseException) -> str:
+    """A short reason for a failed load, without torch's advice (it may suggest unsafe loading)."""
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+    if not text or "weights_only" in text or len(text) > 200:
+        return type(exc).__name__
+    return f"{type(exc).__name__}: {text}"
+
+
+def _load_run_file(
+    path: Path, keys: dict[str, type | tuple[type, ...]], remedy: str, device: str | None = None
+) -> dict[str, Any]:
+    """``torch.load(path, weights_only=True)`` of a run's file, checked to hold ``keys``; a
+    damaged file (empty, truncated, corrupted, not a dict, keys missing) is a RunError naming it."""
+    if path.stat().st_size == 0:
+        raise RunError(f"{path} is damaged: the file is empty; {remedy}")
+    try:
+        blob = torch.load(path, weights_only=True, map_location=device)
+    except Exception as exc:  # torch raises many kinds (UnpicklingError, RuntimeError, EOFError)
+        raise RunError(
+            f"{path} is damaged: it is not a readable torch file ({_reason(exc)}); {remedy}"
+        ) from None
+    if not isinstance(blob, dict):
+        raise RunError(f"{path} is damaged: it holds a {type(blob).__name__}, not a dict; {remedy}")
+    missing = sorted(k for k in keys if k not in blob)
+    if missing:
+        raise RunError(f"{path} is damaged: it lacks {missing}; {remedy}")
+    for key, kind in keys.items():
+        if not isinstance(blob[key], kind) or isinstance(blob[key], bool):
+            raise RunError(
+                f"{path} is damaged: its {key!r} is a {type(blob[key]).__name__}; {remedy}"
+            )
+    return blob
+
+
+def _json_field(blob: dict[str, Any], key: str, kind: type, path: Path, remedy: str) -> Any:
+    try:
+        value = json.loads(blob[key])
+    except ValueError:
+        raise RunError(f"{path} is damaged: its {key!r} is not valid JSON; {remedy}") from None
+    if not isinstance(value, kind):
+        raise RunError(
+            f"{path} is damaged: its {key!r} holds a {type(value).__name__}, not a "
+            f"{kind.__name__}; {remedy}"
+        )
+    return value
+
+
+def _fresh_start(out: Path, overwrite: bool) -> None:
+    """``--fresh``: refuse a directory holding a finished run unless ``overwrite``; with it,
+    remove the old run's files first (a killed new run then never sits beside the old policy)."""
+    if (out / "policy.pt").exists() and not overwrite:
+        raise RunError(
+            f"{out} holds a finished run ({out / 'policy.pt'}); --fresh would start another run "
+            "beside it. Give another --name, or add --overwrite to delete the old run's files"
+        )
+    if overwrite:
+        for name in RUN_FILES:  # the policy and checkpoint first: nothing of the old run resumes
+            (out / name).unlink(missing_ok=True)
 
 
 def _save_atomic(obj: Any, path: Path) -> None:
@@ -585,8 +672,13 @@ def train(
     log: Any = print,
     stop_after: int | None = None,
     snapshot: bool = False,
+    overwrite: bool = False,
 ) -> dict[str, Any]:
     """Train (or resume) the run ``cfg`` into ``out_dir``; returns the last metrics row.
+
+    ``resume=False`` (``--fresh``) ignores an existing checkpoint but refuses a directory holding
+    a finished run (``policy.pt``) unless ``overwrite``, which deletes the old run's files first.
+    A damaged checkpoint, or one of another configuration, is a `RunError` naming it.
 
     ``stop_after`` ends the process's work after that many iterations *of this call* (tests use it
     to simulate a killed run; the checkpoint then is the last one written). With ``snapshot`` a
@@ -594,7 +686,11 @@ def train(
     between pieces; the finished run overwrites it).
     """
     out = Path(out_dir)
+    if overwrite and resume:
+        raise ValueError("overwrite=True deletes a finished run: it needs resume=False (--fresh)")
     out.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        _fresh_start(out, overwrite)
     flock = cfg.flocking_config()
     torch.manual_seed(cfg.seed)
     envs = [
@@ -617,16 +713,39 @@ def train(
     rows: list[dict[str, Any]] = []
     wall = 0.0
     if resume and ckpt_path.exists():
-        ckpt = torch.load(ckpt_path, weights_only=True)
-        diff = _differences(description, json.loads(ckpt["run"]))
+        remedy = (
+            "it cannot be resumed: run again with --fresh"
+            + (" --overwrite" if (out / "policy.pt").exists() else "")
+            + " to start the run over (or delete it)"
+        )
+        ckpt = _load_run_file(ckpt_path, CHECKPOINT_KEYS, remedy)
+        diff = _differences(description, _json_field(ckpt, "run", dict, ckpt_path, remedy))
         if diff:
-            raise ValueError(
+            raise RunError(
                 f"{ckpt_path} is from another configuration; differences: " + "; ".join(diff)
             )
-        ppo.load_state_dict(ckpt["trainer"])
-        rows = json.loads(ckpt["rows"])
+        rows = _json_field(ckpt, "rows", list, ckpt_path, remedy)
         wall = float(ckpt["wall_s"])
+        try:
+            ppo.load_state_dict(ckpt["trainer"])
+        except Exception as exc:  # a trainer state that does not fit its own description
+            raise RunError(
+                f"{ckpt_path} is damaged: its trainer state does not load ({_reason(exc)}); "
+                + remedy
+            ) from None
         log(f"resumed {out} at iteration {ppo.iteration}/{total}")
+    elif resume and (out / "policy.pt").exists():  # a finished run without its checkpoint
+        remedy = "give another --name, or start over with --fresh --overwrite"
+        old = _load_run_file(out / "policy.pt", POLICY_KEYS, remedy)
+        diff = _differences(
+            description, _json_field(old, "config", dict, out / "policy.pt", remedy)
+        )
+        if diff:
+            raise RunError(
+                f"{out / 'policy.pt'} is a finished run of another configuration; differences: "
+                + "; ".join(diff)
+                + f"; {remedy}"
+            )
     (out / "run.json").write_text(json.dumps(description, indent=2))
     done_here = 0
     while ppo.iteration < total:
@@ -701,14 +820,41 @@ def train(
 
 
 def load_policy(run: str | Path, device: str = "cpu") -> tuple[torch.nn.Module, dict[str, Any]]:
-    """The trained policy of ``runs/<name>`` (its ``policy.pt``) and the run's description."""
+    """The trained policy of ``runs/<name>`` (its ``policy.pt``) and the run's description.
+
+    A damaged ``policy.pt``, or one that is not the run's (its description differs from the
+    directory's ``run.json``: files of two runs mixed), is a `RunError` naming the file."""
     path = Path(run) / "policy.pt"
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: the run has not finished (or is not a run)")
-    blob = torch.load(path, weights_only=True, map_location=device)
-    description = json.loads(blob["config"])
-    policy = policy_from_config(description["policy"]).to(device)
-    policy.load_state_dict(blob["policy"])
+    remedy = "retrain the run (python -m flocking.train with its arguments and --fresh --overwrite)"
+    blob = _load_run_file(path, POLICY_KEYS, remedy, device)
+    description = _json_field(blob, "config", dict, path, remedy)
+    if not isinstance(description.get("policy"), dict):
+        raise RunError(f"{path} is damaged: its description lacks the policy's config; {remedy}")
+    try:
+        policy = policy_from_config(description["policy"]).to(device)
+        policy.load_state_dict(blob["policy"])
+    except Exception as exc:  # weights that do not fit the policy they describe
+        raise RunError(
+            f"{path} is damaged: its weights do not load into the policy it describes "
+            f"({_reason(exc)}); {remedy}"
+        ) from None
+    run_json = Path(run) / "run.json"
+    if run_json.exists():  # policy.pt describes itself; run.json must be of the same run
+        try:
+            recorded = json.loads(run_json.read_text())
+        except ValueError:
+            raise RunError(f"{run_json} is damaged: it is not valid JSON; {remedy}") from None
+        diff = _differences(description, recorded, labels=("policy.pt", "run.json"))
+        if diff:
+            raise RunError(
+                f"{path} and {run_json} are of different runs (a run started beside a finished "
+                f"one?); differences: "
+                + "; ".join(diff[:6])
+                + ("; ..." if len(diff) > 6 else "")
+                + f". Evaluating it would score another run's policy; {remedy}"
+            )
     return policy.eval(), description
 
 
@@ -726,7 +872,12 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--envs", type=int, default=d.n_envs)
-    p.add_argument("--agent-steps", type=float, default=d.agent_steps, help="budget, e.g. 2e7")
+    p.add_argument(
+        "--agent-steps",
+        type=_budget,
+        default=d.agent_steps,
+        help="budget, e.g. 2e7 (a whole number)",
+    )
     p.add_argument("--critic", choices=("local", "central"), default=d.critic)
     p.add_argument("--independent", action="store_true", help="per-robot parameters")
     p.add_argument("--coefficients", choices=("report", "tuned"), default=d.coefficients)
@@ -751,23 +902,93 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", default="runs", help="parent directory of the run")
     p.add_argument("--device", default="cpu")
     p.add_argument("--threads", type=int, default=None, help="torch threads")
-    p.add_argument("--fresh", action="store_true", help="ignore an existing checkpoint")
+    p.add_argument(
+        "--fresh",
+        action="store_true",
+        help="ignore an existing checkpoint (refused where a run has finished, see --overwrite)",
+    )
+    p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="with --fresh: delete a finished run's files (policy.pt, checkpoint.pt, ...) first",
+    )
     return p
 
 
+def _budget(text: str) -> int:
+    """``--agent-steps``: a finite whole number >= 1, given as an int or a float (``2e7``)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number like 2e7, got {text!r}") from None
+    if not math.isfinite(value) or value < 1 or value != int(value):
+        raise argparse.ArgumentTypeError(f"must be a finite whole number >= 1, got {text!r}")
+    return int(value)
+
+
+def _check_name(name: str) -> str:
+    """``--name``: one plain path component, so that the run stays inside ``--runs``."""
+    parts = Path(name).parts
+    if (
+        not name
+        or name in (".", "..")
+        or "\0" in name
+        or "/" in name
+        or (os.altsep is not None and os.altsep in name)
+        or os.sep in name
+        or len(parts) != 1
+        or Path(name).is_absolute()
+    ):
+        raise ValueError(
+            f"--name must be one plain directory name (no '/', '..' or '.'), got {name!r}; "
+            "use --runs for the parent directory"
+        )
+    return name
+
+
+def _parse_mix(text: str) -> tuple[tuple[int, ...], ...]:
+    """``--mix '10,20 30,50'`` -> ((10, 20), (30, 50)); TrainConfig checks the values."""
+    try:
+        return tuple(tuple(int(x) for x in c.split(",")) for c in text.split())
+    except ValueError:
+        raise SystemExit(
+            f"--mix expects robots,obstacles pairs like '10,20 30,50', got {text!r}"
+        ) from None
+
+
 def _parse_ppo(items: list[str]) -> dict[str, Any]:
-    types = {f.name: f.type for f in dataclasses.fields(PPOConfig)}
+    """``--ppo NAME=VALUE ...`` as PPOConfig overrides, typed by PPOConfig's fields (a bool is
+    True/False, an int a whole number, a float finite, ``target_kl`` also None) and checked by
+    PPOConfig with the flocking defaults; every refusal names ``--ppo`` and the key."""
+    types = typing.get_type_hints(PPOConfig)
     out: dict[str, Any] = {}
     for item in items:
         key, _, value = item.partition("=")
         if key not in types or not value:
             raise SystemExit(f"--ppo expects NAME=VALUE with NAME in {sorted(types)}, got {item!r}")
-        if value in ("True", "False"):
-            out[key] = value == "True"
-        elif value == "None":
+        kind = types[key]
+        if value == "None" and kind == (float | None):
             out[key] = None
+        elif kind is bool:
+            if value not in ("True", "False"):
+                raise SystemExit(f"--ppo {key} must be True or False, got {value!r}")
+            out[key] = value == "True"
+        elif kind is int:
+            try:
+                out[key] = int(value)
+            except ValueError:
+                raise SystemExit(f"--ppo {key} must be a whole number, got {value!r}") from None
         else:
-            out[key] = float(value) if any(c in value for c in ".e") else int(value)
+            try:
+                out[key] = float(value)
+            except ValueError:
+                raise SystemExit(f"--ppo {key} must be a number, got {value!r}") from None
+            if not math.isfinite(out[key]):
+                raise SystemExit(f"--ppo {key} must be finite, got {value!r}")
+    try:
+        PPOConfig(**{**DEFAULT_PPO, **out})
+    except ValueError as exc:
+        raise SystemExit(f"--ppo: {exc}") from None
     return out
 
 
@@ -803,7 +1024,7 @@ def config_from_args(args: argparse.Namespace) -> TrainConfig:
         policy=args.policy,
         agents=args.agents,
         obstacles=args.obstacles,
-        mix=tuple(tuple(int(x) for x in c.split(",")) for c in args.mix.split()),
+        mix=_parse_mix(args.mix),
         seed=args.seed,
         n_envs=args.envs,
         agent_steps=int(args.agent_steps),
@@ -834,11 +1055,26 @@ def default_name(cfg: TrainConfig) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
+    parser = _parser()
+    args = parser.parse_args(argv)
+    # every argument is checked before any work, each refusal one argparse-style line (exit 2)
+    try:
+        cfg = config_from_args(args)
+        name = _check_name(args.name) if args.name is not None else default_name(cfg)
+        check_device(args.device)
+    except SystemExit as exc:  # the --ppo, --gibbs, --mix parsers name their flag
+        if not isinstance(exc.code, str):
+            raise
+        parser.error(exc.code)
+    except ValueError as exc:  # TrainConfig's refusals, --name, --device
+        parser.error(str(exc))
+    if args.threads is not None and args.threads < 1:
+        parser.error(f"--threads must be >= 1, got {args.threads}")
+    if args.overwrite and not args.fresh:
+        parser.error("--overwrite deletes a finished run's files: it goes with --fresh")
     if args.threads:
         torch.set_num_threads(args.threads)
-    cfg = config_from_args(args)
-    out = Path(args.runs) / (args.name or default_name(cfg))
+    out = Path(args.runs) / name
     print(f"training {out}: {json.dumps(cfg.to_dict())}", flush=True)
     try:
         last = train(
@@ -846,10 +1082,13 @@ def main(argv: list[str] | None = None) -> int:
             out,
             device=args.device,
             resume=not args.fresh,
+            overwrite=args.overwrite,
             log=lambda s: print(s, flush=True),
         )
     except NonFiniteLossError:
         return 1
+    except RunError as exc:  # a damaged checkpoint, another run's, a finished run (--fresh)
+        parser.error(str(exc))
     print(f"done: {out} ({json.dumps(last)})")
     return 0
 
