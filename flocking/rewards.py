@@ -240,6 +240,12 @@ class GibbsReward(RewardScheme):
             flocking order (Definition 6.2) averages; a robot at rest has no heading (cosine 0, as in
             the metric). The report's ψ_k matches each velocity to v_c, whose 0.08 m/s leaves the
             heading of a robot hovering at the target to noise. Default 0.
+        isolation_energy: ours, not the report's: ``ψ_n = isolation_energy · 1[N_i = ∅]`` (term
+            ``"psi_n"``), a unary energy for a robot with no neighbour within ``interaction_range``.
+            Every pairwise energy of §5.2.3 is averaged over N_i and so is 0 for a robot alone:
+            where the neighbourhood's energies are positive on average (closing speeds, heading
+            disagreement), leaving it is a minimum, and learned flocks disperse just beyond
+            d_in (issue 21: nearest robot 1.07 m, d_in = 1 m). Default 0.
         tracking_floor: ours, not the report's: ψ_t = c_t1 · max(|p_i − p_c| − c_t2, 0), no pull
             within c_t2 of the target. The report's ψ_t = c_t1 (|p_i − p_c| − c_t2) pulls every
             robot towards the target's point with the same force however many robots are already
@@ -265,9 +271,13 @@ class GibbsReward(RewardScheme):
         form: str = "exp",
         alignment_energy: float = 0.0,
         tracking_floor: bool = False,
+        isolation_energy: float = 0.0,
     ) -> None:
         super().__init__(config)
         self.tracking_floor = bool(tracking_floor)
+        if not (isinstance(isolation_energy, int | float) and 0 <= isolation_energy < math.inf):
+            raise ValueError(f"isolation_energy must be finite and >= 0, got {isolation_energy!r}")
+        self.isolation_energy = float(isolation_energy)
         if not (isinstance(alignment_energy, int | float) and 0 <= alignment_energy < math.inf):
             raise ValueError(f"alignment_energy must be finite and >= 0, got {alignment_energy!r}")
         self.alignment_energy = float(alignment_energy)
@@ -311,6 +321,11 @@ class GibbsReward(RewardScheme):
         if self.alignment_energy:
             mean_cos, has = neighbour_alignment(inputs.velocities, inputs.neighbours)
             terms["psi_a"] = self.alignment_energy * torch.where(has, 1.0 - mean_cos, 0.0)
+        if self.isolation_energy:
+            N = inputs.neighbours.shape[-1]
+            eye = torch.eye(N, dtype=torch.bool, device=inputs.neighbours.device)
+            alone = ~(inputs.neighbours & ~eye).any(-1)
+            terms["psi_n"] = self.isolation_energy * alone.to(inputs.positions.dtype)
         return terms
 
     def combine(self, terms: dict[str, Tensor]) -> Tensor:

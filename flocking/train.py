@@ -268,6 +268,7 @@ GIBBS_OVERRIDES: dict[str, type] = {
     "alignment_energy": float,
     "tracking_floor": bool,
     "form": str,
+    "isolation_energy": float,
 }
 
 
@@ -445,6 +446,7 @@ def reward_from_description(
             ("form", "reward_form"),
             ("alignment_energy", "alignment_energy"),
             ("tracking_floor", "tracking_floor"),
+            ("isolation_energy", "isolation_energy"),
         )
         if description.get(key) is not None
     }
@@ -488,6 +490,7 @@ def _run_description(cfg: TrainConfig, policy: torch.nn.Module) -> dict[str, Any
                 ("reward_form", "form"),
                 ("alignment_energy", "alignment_energy"),
                 ("tracking_floor", "tracking_floor"),
+                ("isolation_energy", "isolation_energy"),
             )
         },
         "ppo": dataclasses.asdict(cfg.ppo_config()),

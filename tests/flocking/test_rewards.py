@@ -253,3 +253,21 @@ def test_tracking_floor_removes_the_pull_within_c_t2_only():
     assert float(plain["psi_t"][0, 0]) == pytest.approx(k.c_t1 * (0.3 - k.c_t2))  # negative
     assert float(floored["psi_t"][0, 0]) == 0.0
     assert torch.equal(floored["psi_t"][0, 1], plain["psi_t"][0, 1])  # unchanged beyond c_t2
+
+
+def test_isolation_energy_prices_a_robot_with_no_neighbour_only():
+    """Issue 21: ψ_n = c_n 1[N_i = ∅]; robots 0 and 1 are neighbours, robot 2 is alone (a loop
+    over the neighbourhoods is the oracle), and the reward pays it: log form, r = −Σ ψ."""
+    cfg = FlockingConfig(n_agents=3, n_obstacles=0)
+    p = torch.tensor([[[0.0, 0.0], [0.5, 0.0], [5.0, 5.0]]])
+    inp = gibbs_inputs(p)
+    nb = inp.neighbours[0].tolist()
+    want = [0.7 * (not any(nb[i][j] for j in range(3) if j != i)) for i in range(3)]
+    assert want == [0.0, 0.0, 0.7]
+    r0, plain = GibbsReward(cfg, form="log")(inp)
+    r1, terms = GibbsReward(cfg, form="log", isolation_energy=0.7)(inp)
+    assert "psi_n" not in plain
+    assert torch.allclose(terms["psi_n"], torch.tensor([want]))
+    assert torch.allclose(r0 - r1, torch.tensor([want]))
+    with pytest.raises(ValueError, match="isolation_energy"):
+        GibbsReward(cfg, isolation_energy=-1.0)
