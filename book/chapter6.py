@@ -14,7 +14,7 @@ simple-method rows. It then records our PPO-AA flocking with
 runs' learning curves (``runs/figure_6_1.rrd``, Figure 6.1's counterpart, from results/*/metrics.csv). ``--episodes`` sets
 the episodes per configuration (the report uses 10; the default here is 2 so that the script runs
 in about a minute on a laptop CPU); ``--all-seeds`` pools every shipped training seed. The full
-tables, 10 episodes and every seed, are ``python -m flocking.tables`` (``results/tables.txt``).
+tables, 20 episodes and every seed, are ``python -m flocking.tables --episodes 20`` (``results/tables.txt``).
 """
 
 # %%
