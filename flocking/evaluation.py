@@ -354,7 +354,7 @@ def bootstrap_ci(
 
     Seeds and episodes are resampled with replacement (two levels; one level for one seed); NaN
     entries (an order with no neighbourhood) are left out of each mean. Seeded: the same values
-    give the same interval. A constant sample has the interval [c, c].
+    give the same interval. A constant sample c has the interval [c, c] (to rounding).
 
     >>> lo, hi = bootstrap_ci([0.0, 1.0] * 50)
     >>> 0.39 < lo < 0.45 < 0.55 < hi < 0.61
@@ -464,12 +464,12 @@ def evaluate(
     steps: int | None = None,
     seed: int = EVALUATION_SEED,
     device: str | torch.device = "cpu",
-    reference: bool = True,
+    paired: bool = True,
 ) -> list[Evaluation]:
     """Every actor (or list of actors: one per training seed, pooled) on every configuration.
 
     Every method meets the same ``episodes`` episodes per configuration (same ``seed``); with
-    ``reference``, rows are compared with a "Reynolds" row among them (:func:`compare`).
+    ``paired``, rows are compared with a "Reynolds" row among them (:func:`compare`).
     """
     base = FlockingConfig() if base is None else base
     configurations = REPORT_CONFIGURATIONS if configurations is None else configurations
@@ -482,7 +482,7 @@ def evaluate(
                 rollout(a, config, episodes, steps=steps, seed=seed, device=device) for a in group
             ]
             results.append(summarise(name, n, o, metrics, steps or config.episode_length))
-    return compare(results) if reference else results
+    return compare(results) if paired else results
 
 
 def evaluate_controllers(
