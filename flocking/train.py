@@ -1057,6 +1057,23 @@ def default_name(cfg: TrainConfig) -> str:
     return "_".join(parts)
 
 
+def _check_buildable(cfg: TrainConfig) -> None:
+    """What `train` would refuse only after creating the run directory, refused before: each
+    configuration's scenario, the reward with its --gibbs overrides, the policy (--hidden), and
+    n_steps dividing the episode length (ValueError)."""
+    flock = cfg.flocking_config()
+    for n, o in cfg.configurations():
+        replace(flock, n_agents=n, n_obstacles=o)
+    make_reward(cfg, flock)
+    build_policy(cfg, flock)
+    n_steps = cfg.ppo_config().n_steps
+    if cfg.episode_length % n_steps:
+        raise ValueError(
+            f"--ppo n_steps={n_steps} must divide the episode length "
+            f"--episode-length {cfg.episode_length}"
+        )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = _parser()
     args = parser.parse_args(argv)
@@ -1065,6 +1082,7 @@ def main(argv: list[str] | None = None) -> int:
         cfg = config_from_args(args)
         name = _check_name(args.name) if args.name is not None else default_name(cfg)
         check_device(args.device)
+        _check_buildable(cfg)
     except SystemExit as exc:  # the --ppo, --gibbs, --mix parsers name their flag
         if not isinstance(exc.code, str):
             raise
@@ -1075,6 +1093,9 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(f"--threads must be >= 1, got {args.threads}")
     if args.overwrite and not args.fresh:
         parser.error("--overwrite deletes a finished run's files: it goes with --fresh")
+    for path in (Path(args.runs), Path(args.runs) / name):
+        if path.exists() and not path.is_dir():
+            parser.error(f"{path} exists and is not a directory (--runs, --name)")
     if args.threads:
         torch.set_num_threads(args.threads)
     out = Path(args.runs) / name

@@ -223,10 +223,22 @@ def test_train_refuses_cuda_without_cuda(tmp_path, capsys, no_training, monkeypa
         ["--gibbs", "c_t2=nan"],
         ["--threads", "0"],
         ["--overwrite"],  # only with --fresh
+        # refused inside train() before, after the run directory was made
+        ["--hidden", "0"],
+        ["--episode-length", "7"],  # n_steps = 100 does not divide it
+        ["--gibbs", "form=xyz"],
+        ["--mix", "3,1 20,5000"],  # 5000 obstacles do not fit the arena
     ],
 )
 def test_train_config_refusals_are_one_argparse_line(tmp_path, capsys, no_training, argv):
-    _train_cli(["--runs", str(tmp_path), *argv], capsys)
+    _train_cli(["--runs", str(tmp_path / "runs"), *argv], capsys)
+    assert not (tmp_path / "runs").exists()
+
+
+def test_train_refuses_runs_that_is_a_file(tmp_path, capsys, no_training):
+    (tmp_path / "f").write_text("")
+    line = _train_cli(["--runs", str(tmp_path / "f")], capsys)
+    assert "is not a directory" in line
 
 
 # ------------------------------------------------------------------ runs: lost work, damage
