@@ -199,7 +199,8 @@ class FlockingEnv:
         config: scenario constants (default ``FlockingConfig()``: 10 robots, 10 obstacles).
         n_envs: number of parallel environments E.
         reward: ``"simple"``, ``"gibbs"`` or a `RewardScheme` instance.
-        device: torch device; everything lives there.
+        device: torch device; everything lives there (one that cannot hold the data is refused
+            by name: CUDA or MPS not available, ``meta``; see `check_device`).
         seed: seeds the environment's ``torch.Generator``; None draws a fresh seed.
         coefficients: ``flocking.energies.GibbsCoefficients`` for ``reward="gibbs"``.
         actions: ``"continuous"`` or ``"discrete"``; default: the scheme's (``scheme.actions``).

@@ -9,6 +9,9 @@ robots among 50 obstacles) to ``runs/<name>/episode.rrd``.
 
 A policy with per-robot parameters (``--independent`` in training) drives only flocks of its own
 size; its other configurations are skipped with a note.
+
+Every argument is checked before any work, each refusal naming its flag; a damaged ``policy.pt``,
+or one beside another run's ``run.json``, is refused naming the file (`flocking.train.load_policy`).
 """
 
 from __future__ import annotations
