@@ -1072,6 +1072,12 @@ def _check_buildable(cfg: TrainConfig) -> None:
             f"--ppo n_steps={n_steps} must divide the episode length "
             f"--episode-length {cfg.episode_length}"
         )
+    rounds = iterations(cfg) // (cfg.episode_length // n_steps)
+    if rounds > ROUND_SEEDS:  # train_seed would refuse round 10000 after hours of training
+        raise ValueError(
+            f"--agent-steps {cfg.agent_steps} needs {rounds} rounds of episodes, more than the "
+            f"{ROUND_SEEDS} seeds a training seed has; lower --agent-steps or raise --envs"
+        )
 
 
 def main(argv: list[str] | None = None) -> int:

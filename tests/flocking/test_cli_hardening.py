@@ -228,6 +228,7 @@ def test_train_refuses_cuda_without_cuda(tmp_path, capsys, no_training, monkeypa
         ["--episode-length", "7"],  # n_steps = 100 does not divide it
         ["--gibbs", "form=xyz"],
         ["--mix", "3,1 20,5000"],  # 5000 obstacles do not fit the arena
+        ["--agent-steps", "1e30"],  # more rounds of episodes than a seed has (after hours)
     ],
 )
 def test_train_config_refusals_are_one_argparse_line(tmp_path, capsys, no_training, argv):
