@@ -536,18 +536,25 @@ def _reason(exc: BaseException) -> str:
 
 
 def _load_run_file(
-    path: Path, keys: dict[str, type | tuple[type, ...]], remedy: str, device: str | None = None
+    path: Path, keys: dict[str, type | tuple[type, ...]], remedy: str, device: str = "cpu"
 ) -> dict[str, Any]:
-    """``torch.load(path, weights_only=True)`` of a run's file, checked to hold ``keys``; a
-    damaged file (empty, truncated, corrupted, not a dict, keys missing) is a RunError naming it."""
-    if path.stat().st_size == 0:
-        raise RunError(f"{path} is damaged: the file is empty; {remedy}")
+    """``torch.load(path, weights_only=True)`` of a run's file onto ``device`` (a checkpoint onto
+    the CPU: loading puts its tensors where the run lives, so a run saved on a GPU resumes on
+    any device), checked to hold ``keys``; a damaged file (empty, truncated, corrupted, not a
+    dict, keys missing) is a RunError naming it, as is one that cannot be opened."""
     try:
-        blob = torch.load(path, weights_only=True, map_location=device)
-    except Exception as exc:  # torch raises many kinds (UnpicklingError, RuntimeError, EOFError)
-        raise RunError(
-            f"{path} is damaged: it is not a readable torch file ({_reason(exc)}); {remedy}"
-        ) from None
+        f = path.open("rb")
+    except OSError as exc:
+        raise RunError(f"{path} cannot be read ({exc.strerror or type(exc).__name__})") from None
+    with f:
+        if os.fstat(f.fileno()).st_size == 0:
+            raise RunError(f"{path} is damaged: the file is empty; {remedy}")
+        try:
+            blob = torch.load(f, weights_only=True, map_location=device)
+        except Exception as exc:  # torch raises many kinds (UnpicklingError, RuntimeError, ...)
+            raise RunError(
+                f"{path} is damaged: it is not a readable torch file ({_reason(exc)}); {remedy}"
+            ) from None
     if not isinstance(blob, dict):
         raise RunError(f"{path} is damaged: it holds a {type(blob).__name__}, not a dict; {remedy}")
     missing = sorted(k for k in keys if k not in blob)
@@ -830,6 +837,7 @@ def load_policy(run: str | Path, device: str = "cpu") -> tuple[torch.nn.Module, 
     path = Path(run) / "policy.pt"
     if not path.exists():
         raise FileNotFoundError(f"{path} not found: the run has not finished (or is not a run)")
+    device = str(check_device(device))  # not a damaged file where the device is missing
     remedy = "retrain the run (python -m flocking.train with its arguments and --fresh --overwrite)"
     blob = _load_run_file(path, POLICY_KEYS, remedy, device)
     description = _json_field(blob, "config", dict, path, remedy)

@@ -500,3 +500,26 @@ def test_a_finished_run_of_another_configuration_without_checkpoint_is_refused(r
     with pytest.raises(RunError, match=r"finished run of another configuration.*train\.seed"):
         train(_tiny(seed=1), run_dir, log=_quiet)
     assert load_policy(run_dir)[1]["train"]["seed"] == 0  # the old run untouched, still whole
+
+
+def test_loading_onto_a_missing_device_is_not_called_damage(run_dir, monkeypatch):
+    from flocking.train import load_policy
+
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    with pytest.raises(ValueError, match="CUDA is not available") as info:
+        load_policy(run_dir, device="cuda")
+    assert "damaged" not in str(info.value)
+
+
+@pytest.mark.parametrize("name", ["policy.pt", "checkpoint.pt"])
+def test_a_run_file_that_cannot_be_opened_is_named(run_dir, name):
+    from flocking.train import RunError, load_policy, train
+
+    path = run_dir / name
+    path.unlink()
+    path.mkdir()  # exists, but cannot be read as a file
+    with pytest.raises(RunError, match=f"{path} cannot be read"):
+        if name == "policy.pt":
+            load_policy(run_dir)
+        else:
+            train(_tiny(), run_dir, log=_quiet)
