@@ -125,3 +125,16 @@ def test_shipped_checkpoints_match_their_commands():
             # a run from before a setting existed ran with its default (TrainConfig.from_dict)
             assert TrainConfig.from_dict(desc["train"]).to_dict() == cfg.to_dict(), run
             assert (run / "metrics.csv").read_text().startswith("iteration,agent_steps")
+
+
+def test_the_cli_refuses_methods_and_configs_that_select_nothing(capsys):
+    """Issue 24: --methods matching no method exited 0 with the controllers only; --configs 10
+    said "not enough values to unpack". Both are refused before any evaluation, by name."""
+    with pytest.raises(SystemExit) as e:
+        tables.main(["--methods", "nomatch"])
+    assert e.value.code == 2
+    err = capsys.readouterr().err
+    assert "--methods 'nomatch' matches no method" in err and "Residual Reynolds" in err
+    with pytest.raises(SystemExit) as e:
+        tables.main(["--configs", "10"])
+    assert "--configs" in str(e.value) or "--configs" in capsys.readouterr().err
