@@ -570,34 +570,34 @@ def format_table(
     by = {(r.method, r.n_agents, r.n_obstacles): r for r in results}
     width = max([len(n) for n in names] + [len(n) for n in REPORT_TABLES] + [20])
     col = 20
+
+    def row(label: str, cells: list[str]) -> str:
+        return f"{label:<{width}}" + "".join(f"{c:>{col}}" for c in cells)
+
+    header = row("(agents, obstacles)", [str(c) for c in configs])
     lines = []
     for title, name, index in TABLES:
-        lines.append(title)
-        lines.append(
-            f"{'(agents, obstacles)':<{width}}" + "".join(f"{str(c):>{col}}" for c in configs)
-        )
+        lines += [title, header]
         for method in names:
             cells = []
             for n, o in configs:
                 r = by.get((method, n, o))
                 cells.append("-" if r is None else _ci_cell(r, name))
-            lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
+            lines.append(row(method, cells))
         if with_report and index is not None:
             for method, table in REPORT_TABLES.items():
                 cells = []
                 for c in configs:
                     value = table.get(c, (None, None))[index]
                     cells.append("-" if value is None else _cell(*value) + " ")
-                lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
+                lines.append(row(method, cells))
         lines.append("")
     if diagnostics and any(r.diagnostics for r in results):
         lines.append(
             "behaviour: heading change per step (deg) / nearest robot (m) / share of robot-steps "
             "with no neighbour"
         )
-        lines.append(
-            f"{'(agents, obstacles)':<{width}}" + "".join(f"{str(c):>{col}}" for c in configs)
-        )
+        lines.append(header)
         for method in names:
             cells = []
             for n, o in configs:
@@ -608,7 +608,7 @@ def format_table(
                     if not dg
                     else f"{dg['heading_change']:.1f} / {dg['nearest']:.2f} / {dg['isolated']:.2f}"
                 )
-            lines.append(f"{method:<{width}}" + "".join(f"{c:>{col}}" for c in cells))
+            lines.append(row(method, cells))
         lines.append("")
     r0 = results[0] if results else None
     if r0 is not None:
