@@ -48,13 +48,21 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
     sampling realises their average over steps (in our runs argmax lowered flocking order and
     tracking on every configuration tried). ``True``/``False`` force the mode or sampling.
     """
-    from flocking.train import RunError, TrainConfig, load_policy, make_base, make_reward
+    from flocking.train import (
+        RunError,
+        TrainConfig,
+        flocking_from_description,
+        load_policy,
+        make_base,
+        reward_from_description,
+    )
 
     policy, desc = load_policy(run)
     try:
         train = desc["train"]
-        cfg = TrainConfig.from_dict(train)
-        FlockingConfig(**desc["flocking"])
+        TrainConfig.from_dict(train)  # a training run's description, or damaged
+        flock = flocking_from_description(desc)
+        reward_from_description(desc, flock.n_agents, flock.n_obstacles)
     except (KeyError, TypeError, ValueError) as exc:
         raise RunError(
             f"{Path(run) / 'policy.pt'} is damaged: its description is not a training run's "
@@ -62,14 +70,10 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
         ) from None
 
     def reward(config: FlockingConfig) -> Any:
-        """The run's own training reward (scheme, constants, coefficients, energies, form) for
-        ``config``'s robots and obstacles, so the return column is the return it trained on."""
-        return make_reward(
-            cfg,
-            replace(
-                cfg.flocking_config(), n_agents=config.n_agents, n_obstacles=config.n_obstacles
-            ),
-        )
+        """The run's own training reward as its run.json records it (scheme, constants,
+        coefficients, energies, form) for ``config``'s robots and obstacles, so the return
+        reported is the return it trained on, whatever today's defaults are."""
+        return reward_from_description(desc, config.n_agents, config.n_obstacles)
 
     attention = train["policy"] == "attention"
     if deterministic is None:
@@ -77,7 +81,7 @@ def actor_for_run(run: str | Path, deterministic: bool | None = None) -> tuple[P
     options = {}
     if train.get("base", "none") != "none":  # a residual policy corrects its training's controller
         options = {
-            "base": make_base(train["base"], FlockingConfig(**desc["flocking"])),
+            "base": make_base(train["base"], flock),
             "residual_bound": train["residual_bound"],
         }
     actor = PolicyActor(

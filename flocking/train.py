@@ -423,6 +423,18 @@ def make_reward(cfg: TrainConfig, flock: FlockingConfig) -> RewardScheme:
     return GibbsReward(flock, coefficients, **options)
 
 
+def flocking_from_description(description: dict[str, Any]) -> FlockingConfig:
+    """The run's scenario (``run.json``'s ``"flocking"``) as the FlockingConfig it trained in:
+    JSON's lists back to tuples, fields a later version added at their defaults."""
+    fields = {f.name for f in dataclasses.fields(FlockingConfig)}
+    recorded = {
+        k: tuple(v) if isinstance(v, list) else v
+        for k, v in description["flocking"].items()
+        if k in fields
+    }
+    return FlockingConfig(**recorded)
+
+
 def reward_from_description(
     description: dict[str, Any], n_agents: int, n_obstacles: int
 ) -> RewardScheme:
@@ -430,13 +442,9 @@ def reward_from_description(
     the scheme, the run's scenario constants (the simple scheme's δ's, d_r), and for the Gibbs
     scheme its coefficients, contact and alignment energies, tracking floor and form; for a flock
     of ``n_agents`` robots among ``n_obstacles`` obstacles."""
-    flock_fields = {f.name for f in dataclasses.fields(FlockingConfig)}
-    recorded = {k: v for k, v in description["flocking"].items() if k in flock_fields}
-    for k, v in recorded.items():
-        if isinstance(v, list):
-            recorded[k] = tuple(v)
-    recorded.update(n_agents=n_agents, n_obstacles=n_obstacles)
-    flock = FlockingConfig(**recorded)
+    flock = replace(
+        flocking_from_description(description), n_agents=n_agents, n_obstacles=n_obstacles
+    )
     if description["train"]["scheme"] == "simple":
         return SimpleReward(flock)
     options = {
@@ -967,35 +975,45 @@ def _parse_mix(text: str) -> tuple[tuple[int, ...], ...]:
         ) from None
 
 
-def _parse_ppo(items: list[str]) -> dict[str, Any]:
-    """``--ppo NAME=VALUE ...`` as PPOConfig overrides, typed by PPOConfig's fields (a bool is
-    True/False, an int a whole number, a float finite, ``target_kl`` also None) and checked by
-    PPOConfig with the flocking defaults; every refusal names ``--ppo`` and the key."""
-    types = typing.get_type_hints(PPOConfig)
+def _parse_overrides(flag: str, items: list[str], types: dict[str, Any]) -> dict[str, Any]:
+    """``--flag NAME=VALUE ...`` typed by ``types`` (a bool is True/False, an int a whole number,
+    a float finite, a ``float | None`` also None, a str as given); every refusal names the flag
+    and the key."""
     out: dict[str, Any] = {}
     for item in items:
         key, _, value = item.partition("=")
         if key not in types or not value:
-            raise SystemExit(f"--ppo expects NAME=VALUE with NAME in {sorted(types)}, got {item!r}")
+            raise SystemExit(
+                f"{flag} expects NAME=VALUE with NAME in {sorted(types)}, got {item!r}"
+            )
         kind = types[key]
         if value == "None" and kind == (float | None):
             out[key] = None
         elif kind is bool:
             if value not in ("True", "False"):
-                raise SystemExit(f"--ppo {key} must be True or False, got {value!r}")
+                raise SystemExit(f"{flag} {key} must be True or False, got {value!r}")
             out[key] = value == "True"
         elif kind is int:
             try:
                 out[key] = int(value)
             except ValueError:
-                raise SystemExit(f"--ppo {key} must be a whole number, got {value!r}") from None
+                raise SystemExit(f"{flag} {key} must be a whole number, got {value!r}") from None
+        elif kind is str:
+            out[key] = value
         else:
             try:
                 out[key] = float(value)
             except ValueError:
-                raise SystemExit(f"--ppo {key} must be a number, got {value!r}") from None
+                raise SystemExit(f"{flag} {key} must be a number, got {value!r}") from None
             if not math.isfinite(out[key]):
-                raise SystemExit(f"--ppo {key} must be finite, got {value!r}")
+                raise SystemExit(f"{flag} {key} must be finite, got {value!r}")
+    return out
+
+
+def _parse_ppo(items: list[str]) -> dict[str, Any]:
+    """``--ppo NAME=VALUE ...`` as PPOConfig overrides, typed by PPOConfig's fields (``target_kl``
+    also None) and checked by PPOConfig with the flocking defaults."""
+    out = _parse_overrides("--ppo", items, typing.get_type_hints(PPOConfig))
     try:
         PPOConfig(**{**DEFAULT_PPO, **out})
     except ValueError as exc:
@@ -1004,29 +1022,8 @@ def _parse_ppo(items: list[str]) -> dict[str, Any]:
 
 
 def _parse_gibbs(items: list[str]) -> dict[str, Any]:
-    """``--gibbs NAME=VALUE ...`` as typed overrides (GIBBS_OVERRIDES), refused by name."""
-    out: dict[str, Any] = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        kind = GIBBS_OVERRIDES.get(key)
-        if kind is None or not value:
-            raise SystemExit(
-                f"--gibbs expects NAME=VALUE with NAME in {sorted(GIBBS_OVERRIDES)}, got {item!r}"
-            )
-        if kind is bool:
-            if value not in ("True", "False"):
-                raise SystemExit(f"--gibbs {key} must be True or False, got {value!r}")
-            out[key] = value == "True"
-        elif kind is float:
-            try:
-                out[key] = float(value)
-            except ValueError:
-                raise SystemExit(f"--gibbs {key} must be a number, got {value!r}") from None
-            if not math.isfinite(out[key]):
-                raise SystemExit(f"--gibbs {key} must be finite, got {value!r}")
-        else:
-            out[key] = value
-    return out
+    """``--gibbs NAME=VALUE ...`` as typed overrides of the Gibbs reward (GIBBS_OVERRIDES)."""
+    return _parse_overrides("--gibbs", items, GIBBS_OVERRIDES)
 
 
 def config_from_args(args: argparse.Namespace) -> TrainConfig:

@@ -223,3 +223,19 @@ def test_the_return_reported_is_the_training_env_reward_over_the_same_episode(tm
     assert not torch.allclose(default.returns, m.returns)
     rebuilt = reward_from_description(json.loads((tmp_path / "r" / "run.json").read_text()), 3, 2)
     assert type(rebuilt) is type(make_reward(cfg, cfg.flocking_config()))
+
+
+def test_the_return_uses_the_reward_run_json_records_not_todays_defaults(tmp_path, monkeypatch):
+    """A run trained under tuned constants keeps its return when the tuned defaults change later:
+    the evaluation rebuilds the reward from run.json (reward_from_description)."""
+    import flocking.train as train_module
+
+    cfg = tiny_residual()
+    train(cfg, tmp_path / "r", log=lambda _: None)
+    flock = FlockingConfig(n_agents=3, n_obstacles=2)
+    before = rollout(actor_for_run(tmp_path / "r")[0], flock, 2, steps=12, seed=5).returns
+    monkeypatch.setattr(train_module, "TUNED_ALIGNMENT_ENERGY", 5.0)
+    monkeypatch.setattr(train_module, "TUNED_GIBBS", train_module.GibbsCoefficients())
+    assert make_reward(cfg, cfg.flocking_config()).alignment_energy == 5.0  # today's changed
+    after = rollout(actor_for_run(tmp_path / "r")[0], flock, 2, steps=12, seed=5).returns
+    torch.testing.assert_close(after, before, rtol=0, atol=0)
